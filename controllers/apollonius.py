@@ -192,3 +192,69 @@ def _merge_touching(
         if abs(last[1] - (first[0] + curve.period)) <= 1e-12 * curve.period:
             merged = [(last[0], first[1] + curve.period)] + merged[1:-1]
     return merged
+
+
+# --- Vectorised counterparts (used by the exact cell geometry, controllers/cells.py) -----------
+
+
+def pair_curve_arrays(
+    p: Array, w: Array, first: NDArray[np.int64], second: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array, Array, Array]:
+    """:func:`pair_curve` for many pairs at once.
+
+    Returns ``inner, outer, q0 (P,2), n (P,2), t (P,2), kappa (P,)`` with the same
+    conventions (``inner`` is the lighter robot, ``first`` on a tie).  The caller
+    guarantees distinct positions.
+    """
+    swap = w[second] < w[first]
+    inner = np.where(swap, second, first)
+    outer = np.where(swap, first, second)
+    p_in, p_out = p[inner], p[outer]
+    w_in, w_out = w[inner], w[outer]
+    d = p_in - p_out
+    dist = np.hypot(d[:, 0], d[:, 1])
+    n = d / dist[:, None]
+    t = np.stack((-n[:, 1], n[:, 0]), axis=1)
+    q0 = (w_out[:, None] * p_in + w_in[:, None] * p_out) / (w_in + w_out)[:, None]
+    kappa = (w_out - w_in) * (w_out + w_in) / (w_in * w_out * dist)
+    return inner, outer, q0, n, t, kappa
+
+
+def curve_offsets(kappa: Array, s: Array) -> tuple[Array, Array]:
+    """``A = sin(kappa s)/kappa`` and ``B = (1 - cos(kappa s))/kappa`` (``s`` and ``0`` for a line).
+
+    ``q(s) = q0 + A t + B n``; both are evaluated without cancellation for small ``kappa s``.
+    """
+    curved = kappa > 0.0
+    safe = np.where(curved, kappa, 1.0)
+    ks = kappa * s
+    A = np.where(curved, np.sin(ks) / safe, s)
+    half = np.sin(0.5 * ks)
+    B = np.where(curved, 2.0 * half * half / safe, 0.0)
+    return A, B
+
+
+def crossing_parameters(kappa: Array, A2: Array, Ba: Array, Bb: Array, C: Array) -> Array:
+    """Arc-length parameters where a curve meets the zero set of ``F(u) = A2 |u|^2 + Ba a + Bb b + C``.
+
+    ``u = q - q0 = a t + b n`` is the offset in the curve's frame.  On the curve,
+    with ``T = tan(kappa s / 2)`` and ``tau = 2 T / kappa`` (``tau = s`` for a line),
+    ``a = tau/(1+T^2)``, ``b = (kappa tau^2/2)/(1+T^2)`` and ``|u|^2 = tau^2/(1+T^2)``,
+    so ``(1+T^2) F = (A2 + Bb kappa/2 + C kappa^2/4) tau^2 + Ba tau + C``: one quadratic,
+    well conditioned for every curvature including 0 and 1e-13.  Returns ``(..., 2)``
+    parameters in ``(-pi/kappa, pi/kappa]`` (NaN where there is no root).
+    """
+    qa = A2 + 0.5 * Bb * kappa + 0.25 * C * kappa * kappa
+    qb = Ba
+    qc = C
+    with np.errstate(invalid="ignore", divide="ignore"):
+        disc = qb * qb - 4.0 * qa * qc
+        sq = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+        qq = -0.5 * (qb + np.copysign(sq, qb))
+        tau = np.stack((qq / qa, qc / qq), axis=-1)
+        k = kappa[..., None]
+        x = 0.5 * k * tau
+        s = np.where(x == 0.0, tau, 2.0 * np.arctan(x) / np.where(k > 0.0, k, 1.0))
+    # A line has no point at infinity; a double root is reported twice (a tangency).
+    s[~np.isfinite(s)] = np.nan
+    return s
