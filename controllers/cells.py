@@ -1,0 +1,834 @@
+"""Exact multiplicatively weighted Voronoi cells in the arena (eqs. (16), (30), Lemma 2).
+
+The cell of robot ``i`` is ``S_i = {q in D : |q - p_i|/w_i <= |q - p_j|/w_j for all j}``
+(16).  Its boundary consists of
+
+* arcs of Apollonius circles (30) -- or straight bisector segments when two
+  weights are equal -- shared with a neighbouring cell, and
+* pieces of the arena's four edges.
+
+:func:`cell_geometry` computes these pieces exactly: every pair curve (a
+:mod:`controllers.apollonius` curve, well conditioned for every weight ratio,
+including ``1 + 1e-12``) is cut at its exact intersections with the arena's
+edge lines and with the tie curves of the other candidate robots (one
+quadratic per cut, :func:`controllers.apollonius.crossing_parameters`); each
+sub-arc between consecutive cuts belongs wholly to the shared boundary or not
+at all, decided by a test at its midpoint.  The edges are split at the exact
+points where shared boundaries meet them, and each edge segment belongs to
+the robot weighted-nearest to its midpoint.  Nothing is sampled.
+
+Cells may be empty (a robot outside the arena, or squeezed out of it),
+non-convex or disconnected (a heavy robot's cell wraps around a light one's
+disk); none of that needs special handling, the pieces simply come out that
+way.  Robots may stand on an edge or outside the arena.  Two robots at the
+same point raise ``ValueError``.
+
+Candidate pruning (why it never misses a pair)
+----------------------------------------------
+Write ``psi_k(q) = |q - p_k|^2 / w_k^2`` and ``Psi(q) = min_k psi_k(q)``.
+Cover the arena with closed rectangular blocks ``B``.  For every block let
+
+    U_B = min_k  maxdist(p_k, B)^2 / w_k^2,
+
+the smallest over robots of the weighted squared distance to the block's
+farthest corner, and let the block's members be
+
+    M_B = {i : mindist(p_i, B)^2 / w_i^2 <= U_B}.
+
+*Lemma.*  If ``q`` is in ``B`` and in ``S_i`` then ``i`` is in ``M_B``.
+*Proof.*  ``q in S_i`` means ``psi_i(q) = Psi(q)``; ``Psi(q) <= psi_k(q) <=
+maxdist(p_k, B)^2/w_k^2`` for every ``k``, so ``Psi(q) <= U_B``; and
+``mindist(p_i, B) <= |q - p_i|``.  Hence ``mindist(p_i,B)^2/w_i^2 <= psi_i(q) <=
+U_B``.  QED.
+
+Candidate pairs are the pairs that are members of a common block.  *Every
+neighbour pair is a candidate*: a point ``q`` of the shared boundary of
+``S_i`` and ``S_j`` lies in some block ``B``, and by the lemma ``i, j in M_B``.
+For a candidate pair ``(i, j)`` the robots ``k`` whose tie curves cut the
+pair's curve are its *common candidates* (``(i,k)`` and ``(j,k)`` both
+candidate pairs).  That suffices: the shared boundary of ``i`` and ``j``
+changes status only at points where a third robot ``k`` ties, ``psi_k =
+psi_i = psi_j = Psi``; that point is in ``S_i, S_j, S_k`` and in some block,
+so all three are members of it and ``k`` is a common candidate.  The midpoint
+test is exact with the same lists: a point ``m`` of the pair's curve, in block
+``B``, is on the shared boundary iff ``i, j in M_B`` and no common candidate
+``k`` has ``psi_k(m) < psi_i(m)``.  (If ``i, j in M_B``, the owner ``o`` of
+``m`` is in ``M_B`` by the lemma, so ``(i,o)`` and ``(j,o)`` are candidate
+pairs and ``o`` is tested; conversely both conditions are necessary.)  Edge
+segments are owned by the weighted-nearest member of their midpoint's block,
+again exact by the lemma.  Comparisons use a relative slack of ``1e-9``, so
+rounding can only add candidates.
+
+Each block's members are the robots near it, so for robots spread over the
+arena the candidate lists have bounded length and the work grows about
+linearly with ``N`` (the block/robot tables are ``O(N^2)`` booleans, a few
+hundred microseconds at ``N = 200``).
+
+Run-time check and fallback
+---------------------------
+In this formulation each shared piece enters two cells with opposite signs,
+so the cells' areas (Green's theorem with ``g = 1``, ``A_i = oint (x - xmin) dy``)
+add up to the arena's area by construction; :attr:`CellGeometry.area_error`
+reports it anyway.  What detects a missed or mis-cut piece is that a cell's
+contour is then no longer closed; we compute each area a second way,
+``A'_i = -oint (y - ymin) dx``, which agrees with ``A_i`` for a closed contour
+and differs for an open one, and we require every robot strictly inside the
+arena to own at least one piece (its cell contains a disk around it).  When
+either check fails on pruned candidates the cells are recomputed from all
+pairs (``fell_back``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
+from itertools import combinations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from controllers.apollonius import crossing_parameters, curve_offsets, pair_curve_arrays
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Domain = tuple[float, float, float, float]
+
+#: Below this many robots, all pairs are candidates (pruning would cost more than it saves).
+PRUNE_MIN_ROBOTS = 12
+#: Relative slack of the pruning comparisons (only ever adds candidates).
+_PRUNE_SLACK = 1e-9
+#: Relative tolerance of the midpoint ownership test.
+_TIE_RTOL = 1e-12
+#: Pairs are processed in chunks of about this many cut parameters.
+_CHUNK = 1 << 18
+#: Closure tolerance, relative to the arena's area.
+CLOSURE_RTOL = 1e-9
+#: Edge names, in counter-clockwise order; edge ``e`` runs from corner ``e`` to corner ``e+1``.
+EDGE_NAMES = ("bottom", "right", "top", "left")
+
+_GL8 = np.polynomial.legendre.leggauss(8)
+
+
+def validate_inputs(
+    positions: ArrayLike, weights: ArrayLike, domain: ArrayLike
+) -> tuple[Array, Array, Domain]:
+    """Check and convert the common inputs; raise ``ValueError`` naming the bad field."""
+    p = np.asarray(positions, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1:
+        raise ValueError(f"positions must have shape (N,2) with N >= 1, got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"positions must be finite, got {p.tolist()}")
+    w = np.asarray(weights, dtype=np.float64).ravel()
+    if w.shape != (p.shape[0],):
+        raise ValueError(f"weights must have shape ({p.shape[0]},), got {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise ValueError(f"weights must be positive and finite, got {w.tolist()}")
+    d = tuple(float(v) for v in np.asarray(domain, dtype=np.float64).ravel())
+    if len(d) != 4 or not (d[0] < d[1] and d[2] < d[3]) or not all(np.isfinite(d)):
+        raise ValueError(
+            f"domain must be (xmin, xmax, ymin, ymax) with xmin<xmax, ymin<ymax, got {d}"
+        )
+    order = np.lexsort((p[:, 1], p[:, 0]))
+    same = np.all(p[order[1:]] == p[order[:-1]], axis=1)
+    if np.any(same):
+        k = int(np.flatnonzero(same)[0])
+        a, b = sorted((int(order[k]), int(order[k + 1])))
+        raise ValueError(f"robots {a} and {b} are at the same point {p[a].tolist()}")
+    return p, w, d  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class BoundaryPiece:
+    """One piece of a cell's boundary, oriented counter-clockwise around the cell.
+
+    Attributes:
+        kind: ``"arc"`` (of an Apollonius circle) or ``"segment"`` (a bisector piece or
+            an arena edge piece).
+        start, end: ``(2,)`` end points in the cell's counter-clockwise order (equal for
+            a full circle).
+        neighbor: the robot on the other side, or ``-1`` on the arena's edge.
+        edge: the arena edge (``"bottom"``, ``"right"``, ``"top"``, ``"left"``) or ``None``.
+        center, radius: the circle of an arc (``None`` for segments).
+        ccw: for an arc, whether going from ``start`` to ``end`` turns counter-clockwise
+            around ``center`` (True for the lighter robot's side, which is inside the
+            circle); ``None`` for segments.
+        sweep: for an arc, the angle it subtends (radians, in ``(0, 2 pi]``); 0 for segments.
+        length: arc length.
+    """
+
+    kind: str
+    start: Array
+    end: Array
+    neighbor: int
+    edge: str | None
+    center: Array | None
+    radius: float | None
+    ccw: bool | None
+    sweep: float
+    length: float
+    _q0: Array = field(repr=False, default_factory=lambda: np.zeros(2))
+    _t: Array = field(repr=False, default_factory=lambda: np.zeros(2))
+    _n: Array = field(repr=False, default_factory=lambda: np.zeros(2))
+    _kappa: float = field(repr=False, default=0.0)
+    _s: tuple[float, float] = field(repr=False, default=(0.0, 0.0))
+    _reverse: bool = field(repr=False, default=False)
+
+    def points(self, spacing: float = 0.004, min_points: int = 2) -> Array:
+        """Points ``(K,2)`` along the piece from ``start`` to ``end`` (both included exactly)."""
+        if not spacing > 0:
+            raise ValueError(f"spacing must be positive, got {spacing!r}")
+        s0, s1 = self._s
+        k = max(min_points, int(np.ceil((s1 - s0) / spacing)) + 1)
+        s = np.linspace(s0, s1, k)
+        if self._reverse:
+            s = s[::-1]
+        A, B = curve_offsets(np.full(k, self._kappa), s)
+        pts = self._q0 + A[:, None] * self._t + B[:, None] * self._n
+        pts[0], pts[-1] = self.start, self.end
+        return pts
+
+
+@dataclass(frozen=True)
+class CellGeometry:
+    """The exact boundary pieces of every cell (see the module docstring).
+
+    Shared pieces ("arcs"; straight when ``kappa == 0``) are stored once, as the
+    parameter interval ``arc_s[k] = (s0, s1)`` of the pair curve ``q(s) = q0 + A(s) t
+    + B(s) n`` of :mod:`controllers.apollonius`; increasing ``s`` runs counter-clockwise
+    around the heavier (``arc_outer``) robot's cell and clockwise around the lighter
+    (``arc_inner``) one's.  Edge pieces run counter-clockwise around their owner.
+
+    Attributes:
+        positions, weights, domain: the inputs.
+        arc_inner, arc_outer: ``(A,)`` robots on the two sides of each shared piece.
+        arc_q0, arc_t, arc_n: ``(A,2)`` the pair curve's frame; ``arc_kappa`` ``(A,)``
+            its curvature; ``arc_s`` ``(A,2)`` the piece's parameter interval.
+        edge_owner: ``(E,)`` owner of each arena-edge piece; ``edge_side`` its edge
+            (0 bottom, 1 right, 2 top, 3 left); ``edge_start``, ``edge_end`` ``(E,2)``.
+        areas: ``(N,)`` cell areas by Green's theorem (``oint (x - xmin) dy``).
+        closure_error: ``max_i |oint (x - xmin) dy - (-oint (y - ymin) dx)|`` (0 for
+            closed contours, up to rounding).
+        area_error: ``|sum_i areas_i - area(D)|``.
+        pruned: whether the final pieces came from pruned candidates.
+        fell_back: whether the pruned candidates failed the check and all pairs were used.
+        candidate_pairs: number of candidate pairs examined.
+        neighbors: pairs ``(i, j)``, ``i < j``, sharing a piece of positive length.
+    """
+
+    positions: Array
+    weights: Array
+    domain: Domain
+    arc_inner: IntArray
+    arc_outer: IntArray
+    arc_q0: Array
+    arc_t: Array
+    arc_n: Array
+    arc_kappa: Array
+    arc_s: Array
+    edge_owner: IntArray
+    edge_side: IntArray
+    edge_start: Array
+    edge_end: Array
+    pruned: bool
+    fell_back: bool
+    candidate_pairs: int
+    neighbors: frozenset[tuple[int, int]]
+
+    @property
+    def n_robots(self) -> int:
+        return int(self.positions.shape[0])
+
+    @cached_property
+    def _area_pair(self) -> tuple[Array, Array]:
+        return _areas(self)
+
+    @property
+    def areas(self) -> Array:
+        """``(N,)`` cell areas by Green's theorem, ``oint (x - xmin) dy``."""
+        return self._area_pair[0]
+
+    @property
+    def closure_error(self) -> float:
+        """``max_i |oint (x - xmin) dy + oint (y - ymin) dx|``: zero (to rounding) iff closed."""
+        a, b = self._area_pair
+        return float(np.max(np.abs(a - b), initial=0.0))
+
+    @property
+    def area_error(self) -> float:
+        """``|sum_i areas_i - area(D)|``."""
+        xmin, xmax, ymin, ymax = self.domain
+        return float(abs(np.sum(self.areas) - (xmax - xmin) * (ymax - ymin)))
+
+    @property
+    def arc_lengths(self) -> Array:
+        return self.arc_s[:, 1] - self.arc_s[:, 0]
+
+    def arc_points(self, k: int, s: ArrayLike) -> Array:
+        """Points of shared piece ``k`` at parameters ``s`` (shape ``s.shape + (2,)``)."""
+        s = np.asarray(s, dtype=np.float64)
+        A, B = curve_offsets(np.full(s.shape, self.arc_kappa[k]), s)
+        return self.arc_q0[k] + A[..., None] * self.arc_t[k] + B[..., None] * self.arc_n[k]
+
+    def _arc_piece(self, k: int, for_inner: bool) -> BoundaryPiece:
+        s0, s1 = (float(v) for v in self.arc_s[k])
+        kap = float(self.arc_kappa[k])
+        a, b = self.arc_points(k, np.array([s0, s1]))
+        start, end = (b, a) if for_inner else (a, b)
+        other = int(self.arc_outer[k] if for_inner else self.arc_inner[k])
+        common = dict(
+            start=start,
+            end=end,
+            neighbor=other,
+            edge=None,
+            length=s1 - s0,
+            _q0=self.arc_q0[k],
+            _t=self.arc_t[k],
+            _n=self.arc_n[k],
+            _kappa=kap,
+            _s=(s0, s1),
+            _reverse=for_inner,
+        )
+        if kap == 0.0:
+            return BoundaryPiece(
+                kind="segment", center=None, radius=None, ccw=None, sweep=0.0, **common
+            )
+        return BoundaryPiece(
+            kind="arc",
+            center=self.arc_q0[k] + self.arc_n[k] / kap,
+            radius=1.0 / kap,
+            ccw=for_inner,
+            sweep=min(kap * (s1 - s0), 2.0 * np.pi),
+            **common,
+        )
+
+    def _edge_piece(self, e: int) -> BoundaryPiece:
+        a, b = self.edge_start[e], self.edge_end[e]
+        d = b - a
+        length = float(np.hypot(d[0], d[1]))
+        return BoundaryPiece(
+            kind="segment",
+            start=a,
+            end=b,
+            neighbor=-1,
+            edge=EDGE_NAMES[int(self.edge_side[e])],
+            center=None,
+            radius=None,
+            ccw=None,
+            sweep=0.0,
+            length=length,
+            _q0=a,
+            _t=d / length,
+            _n=np.zeros(2),
+            _kappa=0.0,
+            _s=(0.0, length),
+        )
+
+    def cell_boundary(self, i: int) -> list[BoundaryPiece]:
+        """The pieces of cell ``i``'s boundary, each oriented counter-clockwise around the cell.
+
+        The list is empty for an empty cell; a disconnected cell or one with holes
+        has several closed loops among its pieces (in no particular order).
+        """
+        if not 0 <= i < self.n_robots:
+            raise ValueError(f"i must be a robot index in [0, {self.n_robots}), got {i}")
+        out = [self._arc_piece(int(k), True) for k in np.flatnonzero(self.arc_inner == i)]
+        out += [self._arc_piece(int(k), False) for k in np.flatnonzero(self.arc_outer == i)]
+        out += [self._edge_piece(int(e)) for e in np.flatnonzero(self.edge_owner == i)]
+        return out
+
+    def polylines(self, spacing: float = 0.004, edges: bool = False) -> list[Array]:
+        """Polylines ``(K,2)`` of the shared boundaries (and the edge pieces if ``edges``)."""
+        lines = [self._arc_piece(k, False).points(spacing) for k in range(self.arc_s.shape[0])]
+        if edges:
+            lines += [self._edge_piece(e).points(spacing) for e in range(self.edge_owner.size)]
+        return lines
+
+
+def cell_geometry(
+    positions: ArrayLike, weights: ArrayLike, domain: ArrayLike, prune: bool | None = None
+) -> CellGeometry:
+    """Exact boundary pieces of the weighted Voronoi cells (16) of robots in the arena.
+
+    Args:
+        positions: ``(N,2)`` robot positions (anywhere in the plane, pairwise distinct).
+        weights: ``(N,)`` positive weights ``f_pc(r_i)``.
+        domain: ``(xmin, xmax, ymin, ymax)``.
+        prune: use the complete candidate pruning of the module docstring (default:
+            when ``N >= PRUNE_MIN_ROBOTS``); False examines all pairs.
+
+    Raises:
+        ValueError: bad shapes or values, or two robots at the same point.
+    """
+    p, w, d = validate_inputs(positions, weights, domain)
+    n = p.shape[0]
+    use_prune = n >= PRUNE_MIN_ROBOTS if prune is None else bool(prune)
+    geo = _build(p, w, d, use_prune)
+    if use_prune and not _passes(geo):
+        geo = _replace(_build(p, w, d, False), fell_back=True)
+    return geo
+
+
+def _replace(geo: CellGeometry, **kw: object) -> CellGeometry:
+    values = {f: getattr(geo, f) for f in geo.__dataclass_fields__}
+    values.update(kw)
+    return CellGeometry(**values)  # type: ignore[arg-type]
+
+
+def _passes(geo: CellGeometry) -> bool:
+    xmin, xmax, ymin, ymax = geo.domain
+    area = (xmax - xmin) * (ymax - ymin)
+    if not (geo.closure_error <= CLOSURE_RTOL * area and geo.area_error <= CLOSURE_RTOL * area):
+        return False
+    p = geo.positions
+    inside = (p[:, 0] > xmin) & (p[:, 0] < xmax) & (p[:, 1] > ymin) & (p[:, 1] < ymax)
+    owned = np.zeros(p.shape[0], dtype=bool)
+    owned[geo.arc_inner] = True
+    owned[geo.arc_outer] = True
+    owned[geo.edge_owner] = True
+    return bool(np.all(owned[inside]))
+
+
+# --------------------------------------------------------------------------- candidates
+
+
+# --------------------------------------------------------------------------- candidates
+
+#: Coarse blocks per robot, and the number of 2x2 refinements of every block.
+_COARSE_PER_ROBOT = 1.0 / 8.0
+_REFINE_LEVELS = 3
+
+
+@dataclass(frozen=True)
+class _Blocks:
+    """Block cover of the arena: a ``nbx x nby`` grid, block ``b = iy * nbx + ix``, and each
+    block's members (ascending, padded with -1 at the end)."""
+
+    nbx: int
+    nby: int
+    hx: float
+    hy: float
+    cand: IntArray  # (nb, C)
+
+
+def _one_block(n: int, d: Domain) -> _Blocks:
+    return _Blocks(1, 1, d[1] - d[0], d[3] - d[2], np.arange(n)[None, :])
+
+
+def _members(
+    p: Array, w: Array, x0: Array, y0: Array, hx: float, hy: float, pool: IntArray
+) -> IntArray:
+    """Members ``M_B`` (module docstring) of blocks with lower-left corners ``(x0, y0)``,
+    looked for among ``pool`` ``(nb, C)`` (-1 padded).  Every robot not in the pool is
+    known not to be a member, and the pool's bound ``U_B`` is a valid upper bound on ``Psi``."""
+    valid = pool >= 0
+    k = np.where(valid, pool, 0)
+    inv = 1.0 / (w * w)
+    dxl = x0[:, None] - p[k, 0]
+    dyl = y0[:, None] - p[k, 1]
+    dxh = dxl + hx
+    dyh = dyl + hy
+    nx = np.maximum(np.maximum(dxl, -dxh), 0.0)
+    ny = np.maximum(np.maximum(dyl, -dyh), 0.0)
+    fx = np.maximum(np.abs(dxl), np.abs(dxh))
+    fy = np.maximum(np.abs(dyl), np.abs(dyh))
+    ik = inv[k]
+    near = (nx * nx + ny * ny) * ik
+    far = np.where(valid, (fx * fx + fy * fy) * ik, np.inf)
+    bound = far.min(axis=1, keepdims=True) * (1.0 + _PRUNE_SLACK)
+    mem = valid & (near <= bound)
+    width = int(mem.sum(axis=1).max(initial=0))
+    order = np.argsort(~mem, axis=1, kind="stable")[:, :width]
+    out = np.take_along_axis(pool, order, axis=1)
+    out[~np.take_along_axis(mem, order, axis=1)] = -1
+    return out
+
+
+def _make_blocks(p: Array, w: Array, d: Domain) -> _Blocks:
+    """Hierarchical block cover: a coarse grid whose members are found among all robots,
+    then ``_REFINE_LEVELS`` 2x2 refinements, each child's members found among its parent's
+    (exact: a child's members are members of its parent, see the module docstring)."""
+    xmin, xmax, ymin, ymax = d
+    n = p.shape[0]
+    lx, ly = xmax - xmin, ymax - ymin
+    h = np.sqrt(lx * ly / max(1.0, n * _COARSE_PER_ROBOT))
+    nbx, nby = max(1, int(np.ceil(lx / h))), max(1, int(np.ceil(ly / h)))
+    hx, hy = lx / nbx, ly / nby
+    b = np.arange(nbx * nby)
+    pool = np.broadcast_to(np.arange(n), (b.size, n))
+    cand = _members(p, w, xmin + hx * (b % nbx), ymin + hy * (b // nbx), hx, hy, pool)
+    for _ in range(_REFINE_LEVELS):
+        nbx2, nby2 = 2 * nbx, 2 * nby
+        hx, hy = 0.5 * hx, 0.5 * hy
+        b = np.arange(nbx2 * nby2)
+        ix, iy = b % nbx2, b // nbx2
+        parent = (iy // 2) * nbx + ix // 2
+        cand = _members(p, w, xmin + hx * ix, ymin + hy * iy, hx, hy, cand[parent])
+        nbx, nby = nbx2, nby2
+    return _Blocks(nbx, nby, hx, hy, cand)
+
+
+def _block_of(blocks: _Blocks, q: Array, d: Domain) -> IntArray:
+    if blocks.nbx == 1 and blocks.nby == 1:
+        return np.zeros(q.shape[0], dtype=np.int64)
+    ix = np.clip(((q[:, 0] - d[0]) / blocks.hx).astype(np.int64), 0, blocks.nbx - 1)
+    iy = np.clip(((q[:, 1] - d[2]) / blocks.hy).astype(np.int64), 0, blocks.nby - 1)
+    return iy * blocks.nbx + ix
+
+
+@lru_cache(maxsize=64)
+def _combinations(c: int, r: int) -> tuple[IntArray, ...]:
+    rows = np.array(list(combinations(range(c), r)), dtype=np.int64).reshape(-1, r)
+    return tuple(rows[:, k] for k in range(r))
+
+
+def _pairs_all(n: int) -> tuple[IntArray, IntArray, IntArray]:
+    I, J = np.triu_indices(n, k=1)
+    if n <= 2:
+        return I, J, np.zeros((I.size, 0), dtype=np.int64)
+    others = np.broadcast_to(np.arange(n), (I.size, n))
+    keep = (others != I[:, None]) & (others != J[:, None])
+    return I, J, others[keep].reshape(I.size, n - 2)
+
+
+def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """Candidate pairs (members of a common block) and, per pair, the robots sharing a block
+    with both (the only ones whose ties can end the pair's shared boundary)."""
+    c = cand.shape[1]
+    if c < 2:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e, np.zeros((0, 0), dtype=np.int64)
+    ia, ib = _combinations(c, 2)
+    A, B = cand[:, ia], cand[:, ib]
+    ok = B >= 0  # rows are ascending with -1 padding last, so A >= 0 too
+    keys = np.unique(A[ok] * n + B[ok])
+    I, J = np.divmod(keys, n)
+    if c < 3:
+        return I, J, np.zeros((I.size, 0), dtype=np.int64)
+    ta, tb, tc = _combinations(c, 3)
+    X, Y, Z = cand[:, ta], cand[:, tb], cand[:, tc]
+    ok = Z >= 0
+    tk = np.unique((X[ok] * n + Y[ok]) * n + Z[ok])
+    ab, z = np.divmod(tk, n)
+    x, y = np.divmod(ab, n)
+    pk = np.concatenate((x * n + y, x * n + z, y * n + z))
+    kk = np.concatenate((z, y, x))
+    pidx = np.searchsorted(keys, pk)
+    order = np.argsort(pidx, kind="stable")
+    pidx, kk = pidx[order], kk[order]
+    counts = np.bincount(pidx, minlength=I.size)
+    starts = np.cumsum(counts) - counts
+    klist = np.full((I.size, int(counts.max(initial=0))), -1, dtype=np.int64)
+    klist[pidx, np.arange(pidx.size) - starts[pidx]] = kk
+    return I, J, klist
+
+
+# --------------------------------------------------------------------------- construction
+
+
+def _psi(q: Array, p: Array, w: Array) -> Array:
+    """``|q - p|^2 / w^2`` elementwise over matching leading shapes."""
+    dx = q[..., 0] - p[..., 0]
+    dy = q[..., 1] - p[..., 1]
+    return (dx * dx + dy * dy) / (w * w)
+
+
+def _points(q0: Array, t: Array, n: Array, kappa: Array, s: Array) -> Array:
+    A, B = curve_offsets(kappa, s)
+    return q0 + A[:, None] * t + B[:, None] * n
+
+
+def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
+    n = p.shape[0]
+    xmin, xmax, ymin, ymax = d
+    if prune:
+        blocks = _make_blocks(p, w, d)
+        I, J, klist = _pairs_from_blocks(n, blocks.cand)
+    else:
+        blocks = _one_block(n, d)
+        I, J, klist = _pairs_all(n)
+    npairs = I.size
+    inner, outer, q0, nrm, tan, kappa = pair_curve_arrays(p, w, I, J)
+    # The per-pair work is independent; chunk it so that the all-pairs fallback for many
+    # robots stays within memory.
+    step = max(1, _CHUNK // (2 * (4 + klist.shape[1])))
+    parts = [
+        _pair_pieces(
+            p, w, d, blocks, klist, inner, outer, q0, nrm, tan, kappa, lo, min(lo + step, npairs)
+        )
+        for lo in range(0, max(npairs, 1), step)
+    ]
+    rows = np.concatenate([x[0] for x in parts])
+    ilo = np.concatenate([x[1] for x in parts])
+    ihi = np.concatenate([x[2] for x in parts])
+    edge_cuts = np.concatenate([x[3] for x in parts])
+    edge_owner, edge_side, edge_start, edge_end = _edge_pieces(
+        p, w, d, blocks, edge_cuts, q0, tan, nrm, kappa, inner, outer
+    )
+    a_in, a_out = inner[rows], outer[rows]
+    nb_pairs = frozenset(
+        zip(np.minimum(a_in, a_out).tolist(), np.maximum(a_in, a_out).tolist(), strict=True)
+    )
+    return CellGeometry(
+        positions=p,
+        weights=w,
+        domain=d,
+        arc_inner=a_in,
+        arc_outer=a_out,
+        arc_q0=q0[rows],
+        arc_t=tan[rows],
+        arc_n=nrm[rows],
+        arc_kappa=kappa[rows],
+        arc_s=np.stack((ilo, ihi), axis=1),
+        edge_owner=edge_owner,
+        edge_side=edge_side,
+        edge_start=edge_start,
+        edge_end=edge_end,
+        pruned=prune,
+        fell_back=False,
+        candidate_pairs=int(npairs),
+        neighbors=nb_pairs,
+    )
+
+
+def _pair_pieces(
+    p: Array,
+    w: Array,
+    d: Domain,
+    blocks: _Blocks,
+    klist_all: IntArray,
+    inner_all: IntArray,
+    outer_all: IntArray,
+    q0_all: Array,
+    nrm_all: Array,
+    tan_all: Array,
+    kappa_all: Array,
+    first: int,
+    stop: int,
+) -> tuple[IntArray, Array, Array, Array]:
+    """Shared pieces of the pair curves ``first:stop``: (pair index, s0, s1) and the curves'
+    cuts with the four edge lines ``(P, 8)``."""
+    xmin, xmax, ymin, ymax = d
+    sl = slice(first, stop)
+    klist, inner, outer = klist_all[sl], inner_all[sl], outer_all[sl]
+    q0, nrm, tan, kappa = q0_all[sl], nrm_all[sl], tan_all[sl], kappa_all[sl]
+    npairs = stop - first
+    # Constraint functions in each curve's frame, F(u) = A2 |u|^2 + Ba a + Bb b + C:
+    # the edge lines x = xmin, x = xmax, y = ymin, y = ymax, then the ties psi_in = psi_k.
+    kk = klist.shape[1]
+    cols = [0, 0, 1, 1]
+    A2 = np.zeros((npairs, 4 + kk))
+    Ba = np.empty((npairs, 4 + kk))
+    Bb = np.empty((npairs, 4 + kk))
+    C = np.empty((npairs, 4 + kk))
+    Ba[:, :4] = tan[:, cols]
+    Bb[:, :4] = nrm[:, cols]
+    C[:, :4] = q0[:, cols] - np.array([xmin, xmax, ymin, ymax])
+    if kk:
+        valid_k = klist >= 0
+        ks = np.where(valid_k, klist, 0)
+        w_in = w[inner][:, None]
+        w_k = w[ks]
+        pin = p[inner]
+        dix = (q0[:, 0] - pin[:, 0])[:, None]
+        diy = (q0[:, 1] - pin[:, 1])[:, None]
+        dkx = q0[:, 0, None] - p[ks, 0]
+        dky = q0[:, 1, None] - p[ks, 1]
+        ai = 1.0 / (w_in * w_in)
+        ak = 1.0 / (w_k * w_k)
+        bx = 2.0 * (dix * ai - dkx * ak)
+        by = 2.0 * (diy * ai - dky * ak)
+        A2[:, 4:] = np.where(valid_k, (w_k - w_in) * (w_k + w_in) * ai * ak, np.nan)
+        Ba[:, 4:] = bx * tan[:, 0, None] + by * tan[:, 1, None]
+        Bb[:, 4:] = bx * nrm[:, 0, None] + by * nrm[:, 1, None]
+        C[:, 4:] = (dix * dix + diy * diy) * ai - (dkx * dkx + dky * dky) * ak
+    cuts = crossing_parameters(kappa[:, None], A2, Ba, Bb, C).reshape(npairs, 2 * (4 + kk))
+
+    S = np.sort(cuts, axis=1)  # NaN last
+    nfin = np.sum(np.isfinite(S), axis=1)
+    curved = kappa > 0.0
+    period = np.where(curved, 2.0 * np.pi / np.where(curved, kappa, 1.0), np.inf)
+    # Candidate intervals: consecutive cuts, plus a circle's wrap-around (last column).
+    ncut = S.shape[1]
+    lo = np.empty((npairs, ncut))
+    hi = np.empty((npairs, ncut))
+    lo[:, :-1] = S[:, :-1]
+    hi[:, :-1] = S[:, 1:]
+    full = curved & (nfin == 0)
+    last = S[np.arange(npairs), np.maximum(nfin - 1, 0)]
+    lo[:, -1] = np.where(full, -0.5 * period, last)
+    hi[:, -1] = np.where(full, 0.5 * period, S[:, 0] + period)
+    ok = np.arange(ncut)[None, :] + 1 < nfin[:, None]
+    ok[:, -1] = curved
+    with np.errstate(invalid="ignore"):
+        ok &= hi > lo
+    rows, cols_ = np.nonzero(ok)
+    ilo, ihi = lo[rows, cols_], hi[rows, cols_]
+    qm = _points(q0[rows], tan[rows], nrm[rows], kappa[rows], 0.5 * (ilo + ihi))
+    margin = 1e-12 * max(xmax - xmin, ymax - ymin)
+    inbox = (
+        (qm[:, 0] > xmin + margin)
+        & (qm[:, 0] < xmax - margin)
+        & (qm[:, 1] > ymin + margin)
+        & (qm[:, 1] < ymax - margin)
+    )
+    sel = np.flatnonzero(inbox)
+    sel = sel[_on_boundary(qm[sel], inner[rows[sel]], outer[rows[sel]], p, w, blocks, d, _TIE_RTOL)]
+    rows, cols_, ilo, ihi = rows[sel], cols_[sel], ilo[sel], ihi[sel]
+    rows, ilo, ihi = _merge_runs(rows, cols_, ilo, ihi, S[:, 0], period, ncut)
+    return rows + first, ilo, ihi, cuts[:, :8]
+
+
+def _on_boundary(
+    q: Array,
+    i: IntArray,
+    j: IntArray,
+    p: Array,
+    w: Array,
+    blocks: _Blocks,
+    d: Domain,
+    rtol: float,
+) -> NDArray[np.bool_]:
+    """Whether points ``q`` of the curves of pairs ``(i, j)`` lie on their shared boundary:
+    both are members of ``q``'s block and no other member is strictly nearer (exact by the
+    pruning lemma: the robot owning ``q`` is a member of ``q``'s block)."""
+    c = blocks.cand[_block_of(blocks, q, d)]
+    valid = c >= 0
+    c0 = np.where(valid, c, 0)
+    psi = _psi(q[:, None, :], p[c0], w[c0])
+    isi = c == i[:, None]
+    isj = c == j[:, None]
+    ok = np.any(isi, axis=1) & np.any(isj, axis=1)
+    psi[~valid | isi | isj] = np.inf
+    return ok & (psi.min(axis=1, initial=np.inf) >= _psi(q, p[i], w[i]) * (1.0 - rtol))
+
+
+def _merge_runs(
+    rows: IntArray, cols: IntArray, lo: Array, hi: Array, first_cut: Array, period: Array, ncut: int
+) -> tuple[IntArray, Array, Array]:
+    """Merge kept intervals of one curve that touch (including across a circle's wrap-around)."""
+    if rows.size == 0:
+        return rows, lo, hi
+    cont = np.zeros(rows.size, dtype=bool)
+    cont[1:] = (rows[1:] == rows[:-1]) & (lo[1:] == hi[:-1])
+    start = ~cont
+    if np.all(start) and not np.any(cols == ncut - 1):
+        return rows, lo, hi
+    end = np.append(start[1:], True)
+    r_rows, r_lo, r_hi = rows[start], lo[start], hi[end]
+    r_wrap = cols[end] == ncut - 1
+    # A circle whose last run ends with the wrap interval and whose first run starts at
+    # the first cut: join them into one run.
+    newrow = np.ones(r_rows.size, dtype=bool)
+    newrow[1:] = r_rows[1:] != r_rows[:-1]
+    fr = np.flatnonzero(newrow)
+    lr = np.append(fr[1:] - 1, r_rows.size - 1)
+    join = (fr != lr) & r_wrap[lr] & (r_lo[fr] == first_cut[r_rows[fr]])
+    if np.any(join):
+        f, l = fr[join], lr[join]
+        r_lo[f] = r_lo[l]
+        r_hi[f] = r_hi[f] + period[r_rows[f]]
+        keep = np.ones(r_rows.size, dtype=bool)
+        keep[l] = False
+        r_rows, r_lo, r_hi = r_rows[keep], r_lo[keep], r_hi[keep]
+    return r_rows, r_lo, r_hi
+
+
+_LINE_EDGE = np.array([3, 1, 0, 2])  # constraint lines x=xmin, x=xmax, y=ymin, y=ymax -> edges
+_EDGE_DIR = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+
+
+def _corners(d: Domain) -> tuple[Array, Array]:
+    xmin, xmax, ymin, ymax = d
+    corners = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]])
+    lengths = np.array([xmax - xmin, ymax - ymin, xmax - xmin, ymax - ymin])
+    return corners, lengths
+
+
+def _edge_pieces(
+    p: Array,
+    w: Array,
+    d: Domain,
+    blocks: _Blocks,
+    edge_cuts: Array,
+    q0: Array,
+    tan: Array,
+    nrm: Array,
+    kappa: Array,
+    inner: IntArray,
+    outer: IntArray,
+) -> tuple[IntArray, IntArray, Array, Array]:
+    """Split the four edges at the exact points where shared boundaries meet them and give
+    each segment to the weighted-nearest robot of its midpoint (merging equal neighbours)."""
+    corners, elen = _corners(d)
+    r, c = np.nonzero(np.isfinite(edge_cuts))
+    e = _LINE_EDGE[c >> 1]
+    q = _points(q0[r], tan[r], nrm[r], kappa[r], edge_cuts[r, c])
+    rel = q - corners[e]
+    u = rel[:, 0] * _EDGE_DIR[e, 0] + rel[:, 1] * _EDGE_DIR[e, 1]
+    keep = (u > 0.0) & (u < elen[e])
+    r, e, u, q = r[keep], e[keep], u[keep], q[keep]
+    # Only break points on a shared boundary (loosely: extra ones are merged away below).
+    on = _on_boundary(q, inner[r], outer[r], p, w, blocks, d, 1e-9)
+    u = np.concatenate((u[on], np.zeros(4), elen))
+    e = np.concatenate((e[on], np.arange(4), np.arange(4)))
+    order = np.lexsort((u, e))
+    u, e = u[order], e[order]
+    same = (e[1:] == e[:-1]) & (u[1:] > u[:-1])
+    u0, u1, e = u[:-1][same], u[1:][same], e[:-1][same]
+    start = corners[e] + u0[:, None] * _EDGE_DIR[e]
+    end = corners[e] + u1[:, None] * _EDGE_DIR[e]
+    owner = _owner(0.5 * (start + end), p, w, blocks, d)
+    cont = np.zeros(e.size, dtype=bool)
+    cont[1:] = (e[1:] == e[:-1]) & (owner[1:] == owner[:-1]) & (u0[1:] == u1[:-1])
+    first = ~cont
+    last = np.append(first[1:], True)
+    return owner[first], e[first], start[first], end[last]
+
+
+def _owner(q: Array, p: Array, w: Array, blocks: _Blocks, d: Domain) -> IntArray:
+    """Weighted-nearest robot of each point (exact by the pruning lemma)."""
+    cand = blocks.cand[_block_of(blocks, q, d)]
+    valid = cand >= 0
+    c0 = np.where(valid, cand, 0)
+    psi = _psi(q[:, None, :], p[c0], w[c0])
+    psi[~valid] = np.inf
+    return c0[np.arange(q.shape[0]), np.argmin(psi, axis=1)]
+
+
+def _sum_by(index: IntArray, values: Array, n: int) -> Array:
+    """``out[k] = sum(values[index == k])``, float64 even when empty."""
+    return np.bincount(index, weights=values, minlength=n).astype(np.float64, copy=False)
+
+
+def _areas(geo: CellGeometry) -> tuple[Array, Array]:
+    """Each cell's area twice: ``oint (x - xmin) dy`` and ``-oint (y - ymin) dx``."""
+    n = geo.n_robots
+    xmin, xmax, ymin, ymax = geo.domain
+    lo, hi, kappa = geo.arc_s[:, 0], geo.arc_s[:, 1], geo.arc_kappa
+    # Gauss-Legendre (8 nodes) on panels subtending at most pi/4: exact to rounding for
+    # these trigonometric integrands (lines: polynomials of degree 1).
+    npan = np.maximum(1, np.ceil(kappa * (hi - lo) / (0.25 * np.pi))).astype(np.int64)
+    arc = np.repeat(np.arange(lo.size), npan)
+    k = np.arange(arc.size) - np.repeat(np.cumsum(npan) - npan, npan)
+    h = (hi - lo)[arc] / npan[arc]
+    x8, w8 = _GL8
+    s = (lo[arc] + k * h)[:, None] + 0.5 * h[:, None] * (x8 + 1.0)
+    kap = kappa[arc][:, None]
+    A, B = curve_offsets(kap, s)
+    t, nn, qq = geo.arc_t[arc][:, None, :], geo.arc_n[arc][:, None, :], geo.arc_q0[arc][:, None, :]
+    x = qq[..., 0] + A * t[..., 0] + B * nn[..., 0]
+    y = qq[..., 1] + A * t[..., 1] + B * nn[..., 1]
+    c, sn = np.cos(kap * s), np.sin(kap * s)
+    dx = c * t[..., 0] + sn * nn[..., 0]
+    dy = c * t[..., 1] + sn * nn[..., 1]
+    wq = 0.5 * h[:, None] * w8
+    i1 = _sum_by(arc, np.sum(wq * (x - xmin) * dy, axis=1), lo.size)
+    i2 = _sum_by(arc, -np.sum(wq * (y - ymin) * dx, axis=1), lo.size)
+    areas = _sum_by(geo.arc_outer, i1, n) - _sum_by(geo.arc_inner, i1, n)
+    areas2 = _sum_by(geo.arc_outer, i2, n) - _sum_by(geo.arc_inner, i2, n)
+    seg = geo.edge_end - geo.edge_start
+    right = geo.edge_side == 1
+    top = geo.edge_side == 2
+    areas += _sum_by(geo.edge_owner[right], (xmax - xmin) * seg[right, 1], n)
+    areas2 += _sum_by(geo.edge_owner[top], -(ymax - ymin) * seg[top, 0], n)
+    return areas, areas2
