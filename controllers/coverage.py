@@ -1,7 +1,17 @@
 """Weighted Voronoi coverage: cells (16), cost (17), masses (22), centroids (23), dc/dp (35)-(37).
 
-:func:`coverage_state` is the public entry point.  ``method="grid"`` is the
-reference method: area integrals by the midpoint rule on a cell-centred raster
+:func:`coverage_state` is the public entry point and dispatches on ``method``:
+
+* ``"exact"`` (the default for a :class:`~controllers.density.GaussianMixture`):
+  exact cell boundaries (:mod:`controllers.cells`), area integrals by Green's
+  theorem with the conditional-Gaussian antiderivatives
+  (:mod:`controllers.gaussian_integrals`), boundary integrals (35)-(36) by
+  adaptive Gauss-Legendre quadrature on each shared piece
+  (:mod:`controllers.coverage_exact`).  No grid anywhere.
+* ``"grid"`` (the default for any other density callable, and the test oracle):
+  described next.
+
+``method="grid"`` is the reference method: area integrals by the midpoint rule on a cell-centred raster
 of spacing ``resolution``, and the boundary integrals (35)-(36) by the midpoint
 rule along the exact Apollonius curves (clipped to the arena exactly), keeping
 the samples where the pair is the weighted-nearest.  It works for any density
@@ -23,6 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controllers.apollonius import PairCurve, box_intervals, pair_curve
+from controllers.cells import CellGeometry, validate_inputs
+from controllers.coverage_exact import exact_coverage
+from controllers.density import GaussianMixture
 
 Array = NDArray[np.float64]
 Density = Callable[[Array], Array]
@@ -46,6 +59,7 @@ class CoverageState:
         neighbors: pairs ``(i,j)``, ``i < j``, whose cells share a boundary of positive length
             (None when computed with ``jacobian=False``).
         method: the integration method used.
+        geometry: the exact cell boundary pieces (``method="exact"``; None for the grid).
     """
 
     masses: Array
@@ -55,34 +69,7 @@ class CoverageState:
     dc_dp: Array | None
     neighbors: frozenset[tuple[int, int]] | None
     method: str
-
-
-def validate_inputs(
-    positions: ArrayLike, weights: ArrayLike, domain: ArrayLike
-) -> tuple[Array, Array, Domain]:
-    """Check and convert the common inputs; raise ``ValueError`` naming the bad field."""
-    p = np.asarray(positions, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1:
-        raise ValueError(f"positions must have shape (N,2) with N >= 1, got {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError(f"positions must be finite, got {p.tolist()}")
-    w = np.asarray(weights, dtype=np.float64).ravel()
-    if w.shape != (p.shape[0],):
-        raise ValueError(f"weights must have shape ({p.shape[0]},), got {w.shape}")
-    if not np.all(np.isfinite(w)) or np.any(w <= 0):
-        raise ValueError(f"weights must be positive and finite, got {w.tolist()}")
-    d = tuple(float(v) for v in np.asarray(domain, dtype=np.float64).ravel())
-    if len(d) != 4 or not (d[0] < d[1] and d[2] < d[3]) or not all(np.isfinite(d)):
-        raise ValueError(
-            f"domain must be (xmin, xmax, ymin, ymax) with xmin<xmax, ymin<ymax, got {d}"
-        )
-    order = np.lexsort((p[:, 1], p[:, 0]))
-    same = np.all(p[order[1:]] == p[order[:-1]], axis=1)
-    if np.any(same):
-        k = int(np.flatnonzero(same)[0])
-        a, b = sorted((int(order[k]), int(order[k + 1])))
-        raise ValueError(f"robots {a} and {b} are at the same point {p[a].tolist()}")
-    return p, w, d  # type: ignore[return-value]
+    geometry: CellGeometry | None = None
 
 
 def coverage_state(
@@ -104,22 +91,41 @@ def coverage_state(
             ordinary Voronoi diagram.
         domain: ``(xmin, xmax, ymin, ymax)`` of the arena D.
         density: callable mapping ``(K,2)`` points to ``(K,)`` density values.
-        method: ``"grid"`` (default for now).
-        resolution: grid spacing (m) for ``method="grid"``.
-        boundary_spacing: sample spacing (m) along boundaries for dc/dp
-            (default ``resolution / 4``).
+        method: ``"exact"`` or ``"grid"``; default ``"exact"`` when ``density`` is a
+            :class:`~controllers.density.GaussianMixture`, else ``"grid"``.
+            ``"exact"`` requires a GaussianMixture.
+        resolution: grid spacing (m) for ``method="grid"`` (ignored by ``"exact"``).
+        boundary_spacing: sample spacing (m) along boundaries for dc/dp with
+            ``method="grid"`` (default ``resolution / 4``; ignored by ``"exact"``).
         mass_floor: regulariser ``eps`` of the centroids (see module doc).
         jacobian: compute ``dc_dp`` and ``neighbors`` (False: both None, for callers
             that need only the centroids, such as dc/dt).
     """
     p, w, d = validate_inputs(positions, weights, domain)
-    method = "grid" if method is None else method
-    if method != "grid":
-        raise ValueError(f"method must be 'grid', got {method!r}")
-    if not (np.isfinite(resolution) and resolution > 0):
-        raise ValueError(f"resolution must be positive, got {resolution!r}")
+    if method is None:
+        method = "exact" if isinstance(density, GaussianMixture) else "grid"
+    if method not in ("grid", "exact"):
+        raise ValueError(f"method must be 'grid' or 'exact', got {method!r}")
     if not mass_floor > 0:
         raise ValueError(f"mass_floor must be positive, got {mass_floor!r}")
+    if method == "exact":
+        if not isinstance(density, GaussianMixture):
+            raise ValueError(
+                f"density must be a GaussianMixture for method='exact', got {type(density).__name__}"
+            )
+        ex = exact_coverage(p, w, d, density, float(mass_floor), jacobian)
+        return CoverageState(
+            masses=ex.masses,
+            first_moments=ex.first_moments,
+            centroids=ex.centroids,
+            cost=ex.cost,
+            dc_dp=ex.dc_dp,
+            neighbors=ex.geometry.neighbors if jacobian else None,
+            method=method,
+            geometry=ex.geometry,
+        )
+    if not (np.isfinite(resolution) and resolution > 0):
+        raise ValueError(f"resolution must be positive, got {resolution!r}")
     spacing = resolution / 4.0 if boundary_spacing is None else float(boundary_spacing)
     if not (np.isfinite(spacing) and spacing > 0):
         raise ValueError(f"boundary_spacing must be positive, got {boundary_spacing!r}")
