@@ -214,7 +214,9 @@ def pair_curve_arrays(
     d = p_in - p_out
     dist = np.hypot(d[:, 0], d[:, 1])
     n = d / dist[:, None]
-    t = np.stack((-n[:, 1], n[:, 0]), axis=1)
+    t = np.empty_like(n)
+    t[:, 0] = -n[:, 1]
+    t[:, 1] = n[:, 0]
     q0 = (w_out[:, None] * p_in + w_in[:, None] * p_out) / (w_in + w_out)[:, None]
     kappa = (w_out - w_in) * (w_out + w_in) / (w_in * w_out * dist)
     return inner, outer, q0, n, t, kappa
@@ -251,7 +253,9 @@ def crossing_parameters(kappa: Array, A2: Array, Ba: Array, Bb: Array, C: Array)
         disc = qb * qb - 4.0 * qa * qc
         sq = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
         qq = -0.5 * (qb + np.copysign(sq, qb))
-        tau = np.stack((qq / qa, qc / qq), axis=-1)
+        tau = np.empty(qq.shape + (2,))
+        np.divide(qq, qa, out=tau[..., 0])
+        np.divide(qc, qq, out=tau[..., 1])
         k = kappa[..., None]
         x = 0.5 * k * tau
         s = np.where(x == 0.0, tau, 2.0 * np.arctan(x) / np.where(k > 0.0, k, 1.0))

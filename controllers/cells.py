@@ -408,10 +408,36 @@ class _Blocks:
     hx: float
     hy: float
     cand: IntArray  # (nb, C)
+    cx: Array  # (nb, C) members' coordinates (0 for padding)
+    cy: Array
+    ciw: Array  # (nb, C) 1 / w^2 (0 for padding)
+    cpen: Array  # (nb, C) 0, or inf for padding
+    member: NDArray[np.bool_]  # (nb, N + 1) membership table (column N: padding)
 
 
-def _one_block(n: int, d: Domain) -> _Blocks:
-    return _Blocks(1, 1, d[1] - d[0], d[3] - d[2], np.arange(n)[None, :])
+def _blocks(
+    nbx: int, nby: int, hx: float, hy: float, cand: IntArray, p: Array, w: Array
+) -> _Blocks:
+    valid = cand >= 0
+    c0 = np.where(valid, cand, 0)
+    member = np.zeros((cand.shape[0], p.shape[0] + 1), dtype=bool)
+    member[np.arange(cand.shape[0])[:, None], np.where(valid, cand, p.shape[0])] = True
+    return _Blocks(
+        nbx,
+        nby,
+        hx,
+        hy,
+        cand,
+        np.where(valid, p[c0, 0], 0.0),
+        np.where(valid, p[c0, 1], 0.0),
+        np.where(valid, 1.0 / (w[c0] * w[c0]), 0.0),
+        np.where(valid, 0.0, np.inf),
+        member,
+    )
+
+
+def _one_block(n: int, d: Domain, p: Array, w: Array) -> _Blocks:
+    return _blocks(1, 1, d[1] - d[0], d[3] - d[2], np.arange(n)[None, :], p, w)
 
 
 def _members(
@@ -464,7 +490,7 @@ def _make_blocks(p: Array, w: Array, d: Domain) -> _Blocks:
         parent = (iy // 2) * nbx + ix // 2
         cand = _members(p, w, xmin + hx * ix, ymin + hy * iy, hx, hy, cand[parent])
         nbx, nby = nbx2, nby2
-    return _Blocks(nbx, nby, hx, hy, cand)
+    return _blocks(nbx, nby, hx, hy, cand, p, w)
 
 
 def _block_of(blocks: _Blocks, q: Array, d: Domain) -> IntArray:
@@ -481,13 +507,19 @@ def _combinations(c: int, r: int) -> tuple[IntArray, ...]:
     return tuple(rows[:, k] for k in range(r))
 
 
+@lru_cache(maxsize=64)
 def _pairs_all(n: int) -> tuple[IntArray, IntArray, IntArray]:
+    """All pairs ``i < j`` and, per pair, all other robots (cached; read-only)."""
     I, J = np.triu_indices(n, k=1)
     if n <= 2:
-        return I, J, np.zeros((I.size, 0), dtype=np.int64)
-    others = np.broadcast_to(np.arange(n), (I.size, n))
-    keep = (others != I[:, None]) & (others != J[:, None])
-    return I, J, others[keep].reshape(I.size, n - 2)
+        K = np.zeros((I.size, 0), dtype=np.int64)
+    else:
+        others = np.broadcast_to(np.arange(n), (I.size, n))
+        keep = (others != I[:, None]) & (others != J[:, None])
+        K = others[keep].reshape(I.size, n - 2)
+    for a in (I, J, K):
+        a.flags.writeable = False
+    return I, J, K
 
 
 def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntArray]:
@@ -500,29 +532,37 @@ def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntA
     ia, ib = _combinations(c, 2)
     A, B = cand[:, ia], cand[:, ib]
     ok = B >= 0  # rows are ascending with -1 padding last, so A >= 0 too
-    keys = np.unique(A[ok] * n + B[ok])
-    I, J = np.divmod(keys, n)
+    adj = np.zeros((n, n), dtype=bool)
+    adj[A[ok], B[ok]] = True
+    I, J = np.nonzero(adj)  # row-major: sorted pairs, I < J
     if c < 3:
         return I, J, np.zeros((I.size, 0), dtype=np.int64)
+    index = np.zeros((n, n), dtype=np.int64)
+    index[I, J] = np.arange(I.size)
     ta, tb, tc = _combinations(c, 3)
     X, Y, Z = cand[:, ta], cand[:, tb], cand[:, tc]
     ok = Z >= 0
-    tk = np.unique((X[ok] * n + Y[ok]) * n + Z[ok])
-    ab, z = np.divmod(tk, n)
-    x, y = np.divmod(ab, n)
-    pk = np.concatenate((x * n + y, x * n + z, y * n + z))
-    kk = np.concatenate((z, y, x))
-    pidx = np.searchsorted(keys, pk)
-    order = np.argsort(pidx, kind="stable")
-    pidx, kk = pidx[order], kk[order]
-    counts = np.bincount(pidx, minlength=I.size)
+    x, y, z = X[ok], Y[ok], Z[ok]
+    mark = np.zeros((I.size, n), dtype=bool)
+    mark[index[x, y], z] = True
+    mark[index[x, z], y] = True
+    mark[index[y, z], x] = True
+    rows, cols = np.nonzero(mark)
+    counts = np.bincount(rows, minlength=I.size)
     starts = np.cumsum(counts) - counts
     klist = np.full((I.size, int(counts.max(initial=0))), -1, dtype=np.int64)
-    klist[pidx, np.arange(pidx.size) - starts[pidx]] = kk
+    klist[rows, np.arange(rows.size) - starts[rows]] = cols
     return I, J, klist
 
 
 # --------------------------------------------------------------------------- construction
+
+
+def _columns(a: Array, b: Array) -> Array:
+    out = np.empty((a.size, 2))
+    out[:, 0] = a
+    out[:, 1] = b
+    return out
 
 
 def _psi(q: Array, p: Array, w: Array) -> Array:
@@ -544,7 +584,7 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         blocks = _make_blocks(p, w, d)
         I, J, klist = _pairs_from_blocks(n, blocks.cand)
     else:
-        blocks = _one_block(n, d)
+        blocks = _one_block(n, d, p, w)
         I, J, klist = _pairs_all(n)
     npairs = I.size
     inner, outer, q0, nrm, tan, kappa = pair_curve_arrays(p, w, I, J)
@@ -557,13 +597,21 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         )
         for lo in range(0, max(npairs, 1), step)
     ]
-    rows = np.concatenate([x[0] for x in parts])
-    ilo = np.concatenate([x[1] for x in parts])
-    ihi = np.concatenate([x[2] for x in parts])
-    edge_cuts = np.concatenate([x[3] for x in parts])
-    edge_owner, edge_side, edge_start, edge_end = _edge_pieces(
-        p, w, d, blocks, edge_cuts, q0, tan, nrm, kappa, inner, outer
+    if len(parts) == 1:
+        rows, ilo, ihi = parts[0]
+    else:
+        rows = np.concatenate([x[0] for x in parts])
+        ilo = np.concatenate([x[1] for x in parts])
+        ihi = np.concatenate([x[2] for x in parts])
+    arc_q0, arc_t, arc_n, arc_k = q0[rows], tan[rows], nrm[rows], kappa[rows]
+    ends = _points(
+        np.concatenate((arc_q0, arc_q0)),
+        np.concatenate((arc_t, arc_t)),
+        np.concatenate((arc_n, arc_n)),
+        np.concatenate((arc_k, arc_k)),
+        np.concatenate((ilo, ihi)),
     )
+    edge_owner, edge_side, edge_start, edge_end = _edge_pieces(p, w, d, blocks, ends)
     a_in, a_out = inner[rows], outer[rows]
     nb_pairs = frozenset(
         zip(np.minimum(a_in, a_out).tolist(), np.maximum(a_in, a_out).tolist(), strict=True)
@@ -574,11 +622,11 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         domain=d,
         arc_inner=a_in,
         arc_outer=a_out,
-        arc_q0=q0[rows],
-        arc_t=tan[rows],
-        arc_n=nrm[rows],
-        arc_kappa=kappa[rows],
-        arc_s=np.stack((ilo, ihi), axis=1),
+        arc_q0=arc_q0,
+        arc_t=arc_t,
+        arc_n=arc_n,
+        arc_kappa=arc_k,
+        arc_s=_columns(ilo, ihi),
         edge_owner=edge_owner,
         edge_side=edge_side,
         edge_start=edge_start,
@@ -604,9 +652,8 @@ def _pair_pieces(
     kappa_all: Array,
     first: int,
     stop: int,
-) -> tuple[IntArray, Array, Array, Array]:
-    """Shared pieces of the pair curves ``first:stop``: (pair index, s0, s1) and the curves'
-    cuts with the four edge lines ``(P, 8)``."""
+) -> tuple[IntArray, Array, Array]:
+    """Shared pieces of the pair curves ``first:stop``: (pair index, s0, s1)."""
     xmin, xmax, ymin, ymax = d
     sl = slice(first, stop)
     klist, inner, outer = klist_all[sl], inner_all[sl], outer_all[sl]
@@ -644,7 +691,7 @@ def _pair_pieces(
     cuts = crossing_parameters(kappa[:, None], A2, Ba, Bb, C).reshape(npairs, 2 * (4 + kk))
 
     S = np.sort(cuts, axis=1)  # NaN last
-    nfin = np.sum(np.isfinite(S), axis=1)
+    nfin = np.isfinite(S).sum(axis=1)
     curved = kappa > 0.0
     period = np.where(curved, 2.0 * np.pi / np.where(curved, kappa, 1.0), np.inf)
     # Candidate intervals: consecutive cuts, plus a circle's wrap-around (last column).
@@ -675,7 +722,7 @@ def _pair_pieces(
     sel = sel[_on_boundary(qm[sel], inner[rows[sel]], outer[rows[sel]], p, w, blocks, d, _TIE_RTOL)]
     rows, cols_, ilo, ihi = rows[sel], cols_[sel], ilo[sel], ihi[sel]
     rows, ilo, ihi = _merge_runs(rows, cols_, ilo, ihi, S[:, 0], period, ncut)
-    return rows + first, ilo, ihi, cuts[:, :8]
+    return rows + first, ilo, ihi
 
 
 def _on_boundary(
@@ -689,17 +736,20 @@ def _on_boundary(
     rtol: float,
 ) -> NDArray[np.bool_]:
     """Whether points ``q`` of the curves of pairs ``(i, j)`` lie on their shared boundary:
-    both are members of ``q``'s block and no other member is strictly nearer (exact by the
-    pruning lemma: the robot owning ``q`` is a member of ``q``'s block)."""
-    c = blocks.cand[_block_of(blocks, q, d)]
-    valid = c >= 0
-    c0 = np.where(valid, c, 0)
-    psi = _psi(q[:, None, :], p[c0], w[c0])
-    isi = c == i[:, None]
-    isj = c == j[:, None]
-    ok = np.any(isi, axis=1) & np.any(isj, axis=1)
-    psi[~valid | isi | isj] = np.inf
-    return ok & (psi.min(axis=1, initial=np.inf) >= _psi(q, p[i], w[i]) * (1.0 - rtol))
+    both are members of ``q``'s block and no member is strictly nearer (exact by the
+    pruning lemma: the robot owning ``q`` is a member of ``q``'s block; ``i`` and ``j``
+    themselves tie with ``psi_i(q)`` up to rounding, far inside the tolerance)."""
+    b = _block_of(blocks, q, d)
+    ok = blocks.member[b, i] & blocks.member[b, j]
+    psi = _block_psi(blocks, b, q).min(axis=1)
+    return ok & (psi >= _psi(q, p[i], w[i]) * (1.0 - rtol))
+
+
+def _block_psi(blocks: _Blocks, b: IntArray, q: Array) -> Array:
+    """``psi`` of each point's block members ``(K, C)`` (``inf`` for padding)."""
+    dx = q[:, 0, None] - blocks.cx[b]
+    dy = q[:, 1, None] - blocks.cy[b]
+    return (dx * dx + dy * dy) * blocks.ciw[b] + blocks.cpen[b]
 
 
 def _merge_runs(
@@ -711,7 +761,7 @@ def _merge_runs(
     cont = np.zeros(rows.size, dtype=bool)
     cont[1:] = (rows[1:] == rows[:-1]) & (lo[1:] == hi[:-1])
     start = ~cont
-    if np.all(start) and not np.any(cols == ncut - 1):
+    if start.all() and not (cols == ncut - 1).any():
         return rows, lo, hi
     end = np.append(start[1:], True)
     r_rows, r_lo, r_hi = rows[start], lo[start], hi[end]
@@ -723,7 +773,7 @@ def _merge_runs(
     fr = np.flatnonzero(newrow)
     lr = np.append(fr[1:] - 1, r_rows.size - 1)
     join = (fr != lr) & r_wrap[lr] & (r_lo[fr] == first_cut[r_rows[fr]])
-    if np.any(join):
+    if join.any():
         f, l = fr[join], lr[join]
         r_lo[f] = r_lo[l]
         r_hi[f] = r_hi[f] + period[r_rows[f]]
@@ -733,7 +783,7 @@ def _merge_runs(
     return r_rows, r_lo, r_hi
 
 
-_LINE_EDGE = np.array([3, 1, 0, 2])  # constraint lines x=xmin, x=xmax, y=ymin, y=ymax -> edges
+_EDGES = np.arange(4)
 _EDGE_DIR = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 
 
@@ -745,41 +795,31 @@ def _corners(d: Domain) -> tuple[Array, Array]:
 
 
 def _edge_pieces(
-    p: Array,
-    w: Array,
-    d: Domain,
-    blocks: _Blocks,
-    edge_cuts: Array,
-    q0: Array,
-    tan: Array,
-    nrm: Array,
-    kappa: Array,
-    inner: IntArray,
-    outer: IntArray,
+    p: Array, w: Array, d: Domain, blocks: _Blocks, ends: Array
 ) -> tuple[IntArray, IntArray, Array, Array]:
-    """Split the four edges at the exact points where shared boundaries meet them and give
-    each segment to the weighted-nearest robot of its midpoint (merging equal neighbours)."""
+    """Split the four edges at the end points of shared pieces that lie on them (the only
+    places where ownership along an edge can change: there a shared boundary leaves the
+    arena) and give each segment to the weighted-nearest robot of its midpoint (merging
+    equal neighbours).  ``ends`` are the shared pieces' end points, ``(2A, 2)``."""
     corners, elen = _corners(d)
-    r, c = np.nonzero(np.isfinite(edge_cuts))
-    e = _LINE_EDGE[c >> 1]
-    q = _points(q0[r], tan[r], nrm[r], kappa[r], edge_cuts[r, c])
-    rel = q - corners[e]
-    u = rel[:, 0] * _EDGE_DIR[e, 0] + rel[:, 1] * _EDGE_DIR[e, 1]
-    keep = (u > 0.0) & (u < elen[e])
-    r, e, u, q = r[keep], e[keep], u[keep], q[keep]
-    # Only break points on a shared boundary (loosely: extra ones are merged away below).
-    on = _on_boundary(q, inner[r], outer[r], p, w, blocks, d, 1e-9)
-    u = np.concatenate((u[on], np.zeros(4), elen))
-    e = np.concatenate((e[on], np.arange(4), np.arange(4)))
+    tol = 1e-10 * max(elen[0], elen[1])
+    rel = ends[:, None, :] - corners[None, :, :]  # (2A, 4, 2)
+    # Distance to each edge line (inward normals) and coordinate along it.
+    off = rel[..., 0] * _EDGE_DIR[:, 1] - rel[..., 1] * _EDGE_DIR[:, 0]
+    u = rel[..., 0] * _EDGE_DIR[:, 0] + rel[..., 1] * _EDGE_DIR[:, 1]
+    r, e = np.nonzero((np.abs(off) <= tol) & (u > 0.0) & (u < elen))
+    u = np.concatenate((u[r, e], np.zeros(4), elen))
+    e = np.concatenate((e, _EDGES, _EDGES))
     order = np.lexsort((u, e))
     u, e = u[order], e[order]
     same = (e[1:] == e[:-1]) & (u[1:] > u[:-1])
     u0, u1, e = u[:-1][same], u[1:][same], e[:-1][same]
-    start = corners[e] + u0[:, None] * _EDGE_DIR[e]
-    end = corners[e] + u1[:, None] * _EDGE_DIR[e]
+    dirs = _EDGE_DIR[e]
+    start = corners[e] + u0[:, None] * dirs
+    end = corners[e] + u1[:, None] * dirs
     owner = _owner(0.5 * (start + end), p, w, blocks, d)
     cont = np.zeros(e.size, dtype=bool)
-    cont[1:] = (e[1:] == e[:-1]) & (owner[1:] == owner[:-1]) & (u0[1:] == u1[:-1])
+    cont[1:] = (e[1:] == e[:-1]) & (owner[1:] == owner[:-1])
     first = ~cont
     last = np.append(first[1:], True)
     return owner[first], e[first], start[first], end[last]
@@ -787,12 +827,9 @@ def _edge_pieces(
 
 def _owner(q: Array, p: Array, w: Array, blocks: _Blocks, d: Domain) -> IntArray:
     """Weighted-nearest robot of each point (exact by the pruning lemma)."""
-    cand = blocks.cand[_block_of(blocks, q, d)]
-    valid = cand >= 0
-    c0 = np.where(valid, cand, 0)
-    psi = _psi(q[:, None, :], p[c0], w[c0])
-    psi[~valid] = np.inf
-    return c0[np.arange(q.shape[0]), np.argmin(psi, axis=1)]
+    b = _block_of(blocks, q, d)
+    k = _block_psi(blocks, b, q).argmin(axis=1)
+    return blocks.cand[b, k]
 
 
 def _sum_by(index: IntArray, values: Array, n: int) -> Array:

@@ -86,31 +86,34 @@ def exact_coverage(
     foot = np.concatenate(
         (np.hypot(*(geo.arc_q0 - p[geo.arc_inner]).T), np.full(elen.size, np.inf))
     )
-    # Cells lighter than ~1e-3 eps need no relative accuracy: their centroids are p_i to
-    # within m/eps.  All others get their integrals to relative accuracy ~1e-12.
-    atol = 1e-15 * min(mass_floor, 1e-10)
+    # Absolute accuracy floor of the quadrature: a cell's centroid moves by at most
+    # ~ (error / eps) times its distance to the robot, so 1e-12 eps is far below anything
+    # visible; every cell heavier than that gets its integrals to near machine precision.
+    atol = 1e-12 * min(mass_floor, 1e-2)
     res = integrate_pieces(pieces, plus, minus, n, dens, foot, comp, d, atol=atol)
     G = comp.size
-    # Per cell, component and variant: the signed sums and the absolute sums of its pieces.
-    green = res.green.reshape(8, -1, G)  # (variant*moment, P, G)
-    cell = np.zeros((8, n + 1, G))
-    for arr, idx, sgn in ((cell, plus, 1.0), (cell, minus, -1.0)):
-        np.add.at(arr, (slice(None), idx), sgn * green)
-    absm = np.zeros((2, n + 1, G))
-    np.add.at(absm, (slice(None), plus), res.green_abs)
-    np.add.at(absm, (slice(None), minus), res.green_abs)
-    use_r = absm[1, :n] < absm[0, :n]  # (N, G): the better-conditioned variant
-    cell = cell.reshape(2, 4, n + 1, G)[:, :, :n]
-    vals = np.where(use_r[None], cell[1], cell[0]).transpose(1, 2, 0)  # (N, G, 4)
+    # Per cell, component and variant: the signed sums and the absolute sums of its pieces,
+    # via the signed incidence matrix (cells x pieces).
+    P = pieces.size
+    inc = np.zeros((n + 1, P))
+    cols = np.arange(P)
+    inc[plus, cols] = 1.0
+    inc[minus, cols] = -1.0
+    cell = (inc[:n] @ res.green.reshape(P, 8 * G)).reshape(n, 2, 4, G)
+    absm = (np.abs(inc[:n]) @ res.green_abs.reshape(P, 2 * G)).reshape(n, 2, G)
+    use_r = absm[:, 1] < absm[:, 0]  # (N, G): the better-conditioned variant
+    vals = np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)  # (4, N, G)
     wg = comp.weight
-    m0 = vals[..., 0]  # (N, G)
-    qc = vals[..., 1:3]  # (N, G, 2)
-    m2 = vals[..., 3]
+    m0, qx, qy, m2 = vals  # (N, G) each: mass, first moments about mu, second moment about mu
     masses = m0 @ wg
-    moments = np.einsum("g,ngc->nc", wg, m0[..., None] * comp.mu[None] + qc)
-    dmu = comp.mu[None, :, :] - p[:, None, :]  # (N, G, 2)
-    second = m2 + 2.0 * np.einsum("ngc,ngc->ng", dmu, qc) + np.einsum("ngc,ngc->ng", dmu, dmu) * m0
-    cost = float(np.sum((second @ wg) / (w * w)))
+    mux, muy = comp.mu[:, 0], comp.mu[:, 1]
+    moments = np.empty((n, 2))
+    moments[:, 0] = (m0 * mux + qx) @ wg
+    moments[:, 1] = (m0 * muy + qy) @ wg
+    dx = mux - p[:, 0, None]  # (N, G): mu - p_i
+    dy = muy - p[:, 1, None]
+    second = m2 + 2.0 * (dx * qx + dy * qy) + (dx * dx + dy * dy) * m0
+    cost = float(((second @ wg) / (w * w)).sum())
     denom = masses + mass_floor
     centroids = (moments + mass_floor * p) / denom[:, None]
     dc_dp = None
@@ -160,21 +163,19 @@ def _jacobian(
         ra = (q - c[a][:, None, :]) * (fw * inv_g / denom[a][:, None])[..., None]
         rb = (q - c[b][:, None, :]) * (fw * inv_g / denom[b][:, None])[..., None]
         # Per panel: int (q - c) f k^T, as (K, 2, 2) blocks.
-        blocks = np.stack(
-            (
-                np.einsum("kmr,kmc->krc", ra, da),
-                -np.einsum("kmr,kmc->krc", ra, db),
-                np.einsum("kmr,kmc->krc", rb, db),
-                -np.einsum("kmr,kmc->krc", rb, da),
-            ),
-            axis=1,
-        )  # (K, 4, 2, 2)
-        rows = np.stack((a, a, b, b), axis=1)  # cell
-        cols = np.stack((a, b, b, a), axis=1)  # robot
+        blocks = np.empty((k.size, 4, 2, 2))
+        rat, rbt = ra.transpose(0, 2, 1), rb.transpose(0, 2, 1)
+        np.matmul(rat, da, out=blocks[:, 0])
+        np.matmul(rat, -db, out=blocks[:, 1])
+        np.matmul(rbt, db, out=blocks[:, 2])
+        np.matmul(rbt, -da, out=blocks[:, 3])
+        rows = np.empty((k.size, 4), dtype=np.int64)  # cell
+        rows[:, :2] = a[:, None]
+        rows[:, 2:] = b[:, None]
+        cols = rows[:, [0, 2, 2, 0]]  # robot: a, b, b, a
         r2 = 2 * rows[:, :, None, None] + np.arange(2)[:, None]
         c2 = 2 * cols[:, :, None, None] + np.arange(2)[None, :]
-        flat = (r2 * (2 * n) + c2).ravel()
-        J += np.bincount(flat, weights=blocks.ravel(), minlength=4 * n * n).reshape(2 * n, 2 * n)
+        np.add.at(J.reshape(-1), (r2 * (2 * n) + c2).ravel(), blocks.ravel())
     idx = np.arange(2 * n)
     J[idx, idx] += np.repeat(eps / denom, 2)
     return J
