@@ -202,7 +202,8 @@ class CellGeometry:
         positions, weights, domain: the inputs.
         arc_inner, arc_outer: ``(A,)`` robots on the two sides of each shared piece.
         arc_q0, arc_t, arc_n: ``(A,2)`` the pair curve's frame; ``arc_kappa`` ``(A,)``
-            its curvature; ``arc_s`` ``(A,2)`` the piece's parameter interval.
+            its curvature; ``arc_s`` ``(A,2)`` the piece's parameter interval; ``arc_start``,
+            ``arc_end`` ``(A,2)`` the points at ``s0`` and ``s1``.
         edge_owner: ``(E,)`` owner of each arena-edge piece; ``edge_side`` its edge
             (0 bottom, 1 right, 2 top, 3 left); ``edge_start``, ``edge_end`` ``(E,2)``.
         areas: ``(N,)`` cell areas by Green's theorem (``oint (x - xmin) dy``).
@@ -225,6 +226,8 @@ class CellGeometry:
     arc_n: Array
     arc_kappa: Array
     arc_s: Array
+    arc_start: Array
+    arc_end: Array
     edge_owner: IntArray
     edge_side: IntArray
     edge_start: Array
@@ -375,6 +378,8 @@ def _replace(geo: CellGeometry, **kw: object) -> CellGeometry:
 
 
 def _passes(geo: CellGeometry) -> bool:
+    if geo.edge_owner.size and geo.edge_owner.min() < 0:  # a block without members
+        return False
     xmin, xmax, ymin, ymax = geo.domain
     area = (xmax - xmin) * (ymax - ymin)
     if not (geo.closure_error <= CLOSURE_RTOL * area and geo.area_error <= CLOSURE_RTOL * area):
@@ -437,7 +442,19 @@ def _blocks(
 
 
 def _one_block(n: int, d: Domain, p: Array, w: Array) -> _Blocks:
-    return _blocks(1, 1, d[1] - d[0], d[3] - d[2], np.arange(n)[None, :], p, w)
+    member = np.ones((1, n + 1), dtype=bool)
+    return _Blocks(
+        1,
+        1,
+        d[1] - d[0],
+        d[3] - d[2],
+        np.arange(n)[None, :],
+        p[None, :, 0],
+        p[None, :, 1],
+        (1.0 / (w * w))[None, :],
+        np.zeros((1, n)),
+        member,
+    )
 
 
 def _members(
@@ -627,6 +644,8 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         arc_n=arc_n,
         arc_kappa=arc_k,
         arc_s=_columns(ilo, ihi),
+        arc_start=ends[: rows.size],
+        arc_end=ends[rows.size :],
         edge_owner=edge_owner,
         edge_side=edge_side,
         edge_start=edge_start,
@@ -671,8 +690,9 @@ def _pair_pieces(
     Bb[:, :4] = nrm[:, cols]
     C[:, :4] = q0[:, cols] - np.array([xmin, xmax, ymin, ymax])
     if kk:
+        padded = klist.min() < 0
         valid_k = klist >= 0
-        ks = np.where(valid_k, klist, 0)
+        ks = np.where(valid_k, klist, 0) if padded else klist
         w_in = w[inner][:, None]
         w_k = w[ks]
         pin = p[inner]
@@ -684,7 +704,9 @@ def _pair_pieces(
         ak = 1.0 / (w_k * w_k)
         bx = 2.0 * (dix * ai - dkx * ak)
         by = 2.0 * (diy * ai - dky * ak)
-        A2[:, 4:] = np.where(valid_k, (w_k - w_in) * (w_k + w_in) * ai * ak, np.nan)
+        A2[:, 4:] = (w_k - w_in) * (w_k + w_in) * ai * ak
+        if padded:
+            A2[:, 4:][~valid_k] = np.nan
         Ba[:, 4:] = bx * tan[:, 0, None] + by * tan[:, 1, None]
         Bb[:, 4:] = bx * nrm[:, 0, None] + by * nrm[:, 1, None]
         C[:, 4:] = (dix * dix + diy * diy) * ai - (dkx * dkx + dky * dky) * ak
@@ -739,14 +761,21 @@ def _on_boundary(
     both are members of ``q``'s block and no member is strictly nearer (exact by the
     pruning lemma: the robot owning ``q`` is a member of ``q``'s block; ``i`` and ``j``
     themselves tie with ``psi_i(q)`` up to rounding, far inside the tolerance)."""
+    psi_i = _psi(q, p[i], w[i]) * (1.0 - rtol)
+    if blocks.nbx == 1 and blocks.nby == 1:
+        return _block_psi(blocks, None, q).min(axis=1) >= psi_i
     b = _block_of(blocks, q, d)
     ok = blocks.member[b, i] & blocks.member[b, j]
-    psi = _block_psi(blocks, b, q).min(axis=1)
-    return ok & (psi >= _psi(q, p[i], w[i]) * (1.0 - rtol))
+    return ok & (_block_psi(blocks, b, q).min(axis=1) >= psi_i)
 
 
-def _block_psi(blocks: _Blocks, b: IntArray, q: Array) -> Array:
-    """``psi`` of each point's block members ``(K, C)`` (``inf`` for padding)."""
+def _block_psi(blocks: _Blocks, b: IntArray | None, q: Array) -> Array:
+    """``psi`` of each point's block members ``(K, C)`` (``inf`` for padding); ``b = None``
+    for the single block."""
+    if b is None:
+        dx = q[:, 0, None] - blocks.cx[0]
+        dy = q[:, 1, None] - blocks.cy[0]
+        return (dx * dx + dy * dy) * blocks.ciw[0]
     dx = q[:, 0, None] - blocks.cx[b]
     dy = q[:, 1, None] - blocks.cy[b]
     return (dx * dx + dy * dy) * blocks.ciw[b] + blocks.cpen[b]
@@ -827,6 +856,8 @@ def _edge_pieces(
 
 def _owner(q: Array, p: Array, w: Array, blocks: _Blocks, d: Domain) -> IntArray:
     """Weighted-nearest robot of each point (exact by the pruning lemma)."""
+    if blocks.nbx == 1 and blocks.nby == 1:
+        return _block_psi(blocks, None, q).argmin(axis=1)
     b = _block_of(blocks, q, d)
     k = _block_psi(blocks, b, q).argmin(axis=1)
     return blocks.cand[b, k]

@@ -76,21 +76,19 @@ def exact_coverage(
         kappa=np.concatenate((geo.arc_kappa, np.zeros(elen.size))),
         lo=np.concatenate((geo.arc_s[:, 0], np.zeros(elen.size))),
         hi=np.concatenate((geo.arc_s[:, 1], elen)),
+        start=np.concatenate((geo.arc_start, es)),
+        end=np.concatenate((geo.arc_end, ee)),
     )
     plus = np.concatenate((geo.arc_outer, geo.edge_owner[vert]))
     minus = np.concatenate((geo.arc_inner, np.full(elen.size, n)))
     dens = np.zeros(pieces.size, dtype=bool)
     if jacobian:
         dens[:na] = True
-    # Distance from the lighter robot to its pair curve (the kernels' length scale).
-    foot = np.concatenate(
-        (np.hypot(*(geo.arc_q0 - p[geo.arc_inner]).T), np.full(elen.size, np.inf))
-    )
     # Absolute accuracy floor of the quadrature: a cell's centroid moves by at most
     # ~ (error / eps) times its distance to the robot, so 1e-12 eps is far below anything
     # visible; every cell heavier than that gets its integrals to near machine precision.
     atol = 1e-12 * min(mass_floor, 1e-2)
-    res = integrate_pieces(pieces, plus, minus, n, dens, foot, comp, d, atol=atol)
+    res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
     G = comp.size
     # Per cell, component and variant: the signed sums and the absolute sums of its pieces,
     # via the signed incidence matrix (cells x pieces).
@@ -150,32 +148,34 @@ def _jacobian(
     """
     n = p.shape[0]
     J = np.zeros((2 * n, 2 * n))
-    if res.node_piece.size:
-        k = res.node_piece  # (K,) panels
+    k = res.node_piece  # (K,) panels on shared pieces
+    if k.size:
         a = geo.arc_inner[k]
         b = geo.arc_outer[k]
         q = res.node_q  # (K, m, 2)
-        fw = res.node_fw  # (K, m)
-        da = (q - p[a][:, None, :]) / (w[a] ** 2)[:, None, None]
-        db = (q - p[b][:, None, :]) / (w[b] ** 2)[:, None, None]
-        diff = da - db
-        inv_g = 1.0 / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
-        ra = (q - c[a][:, None, :]) * (fw * inv_g / denom[a][:, None])[..., None]
-        rb = (q - c[b][:, None, :]) * (fw * inv_g / denom[b][:, None])[..., None]
-        # Per panel: int (q - c) f k^T, as (K, 2, 2) blocks.
-        blocks = np.empty((k.size, 4, 2, 2))
-        rat, rbt = ra.transpose(0, 2, 1), rb.transpose(0, 2, 1)
-        np.matmul(rat, da, out=blocks[:, 0])
-        np.matmul(rat, -db, out=blocks[:, 1])
-        np.matmul(rbt, db, out=blocks[:, 2])
-        np.matmul(rbt, -da, out=blocks[:, 3])
-        rows = np.empty((k.size, 4), dtype=np.int64)  # cell
-        rows[:, :2] = a[:, None]
-        rows[:, 2:] = b[:, None]
-        cols = rows[:, [0, 2, 2, 0]]  # robot: a, b, b, a
-        r2 = 2 * rows[:, :, None, None] + np.arange(2)[:, None]
-        c2 = 2 * cols[:, :, None, None] + np.arange(2)[None, :]
-        np.add.at(J.reshape(-1), (r2 * (2 * n) + c2).ravel(), blocks.ravel())
-    idx = np.arange(2 * n)
-    J[idx, idx] += np.repeat(eps / denom, 2)
+        K, m = q.shape[0], q.shape[1]
+        iw2 = 1.0 / (w * w)
+        # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
+        ker = np.empty((K, m, 4))
+        np.multiply(q - p[a][:, None, :], iw2[a][:, None, None], out=ker[..., :2])
+        np.multiply(q - p[b][:, None, :], iw2[b][:, None, None], out=ker[..., 2:])
+        diff = ker[..., :2] - ker[..., 2:]
+        fg = res.node_fw / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # f ds / g
+        lhs = np.empty((K, m, 4))
+        np.multiply(q - c[a][:, None, :], (fg / denom[a][:, None])[..., None], out=lhs[..., :2])
+        np.multiply(q - c[b][:, None, :], (fg / denom[b][:, None])[..., None], out=lhs[..., 2:])
+        # X[:, r, c] = int lhs_r ker_c; the blocks (a,a), (a,b), (b,a), (b,b) with signs.
+        X = lhs.transpose(0, 2, 1) @ ker
+        X *= _SIGNS
+        idx = np.empty((K, 4), dtype=np.int64)
+        idx[:, :2] = 2 * a[:, None]
+        idx[:, 2:] = 2 * b[:, None]
+        idx += _OFFSETS
+        np.add.at(J.reshape(-1), (idx[:, :, None] * (2 * n) + idx[:, None, :]).ravel(), X.ravel())
+    diag = np.arange(2 * n)
+    J[diag, diag] += np.repeat(eps / denom, 2)
     return J
+
+
+_SIGNS = np.array([[1.0, 1.0, -1.0, -1.0]] * 2 + [[-1.0, -1.0, 1.0, 1.0]] * 2)
+_OFFSETS = np.array([0, 1, 0, 1])

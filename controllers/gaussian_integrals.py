@@ -42,8 +42,9 @@ integrand changes much on any panel:
   changes by at most ``step`` of its own widths, whatever the covariance's condition
   number (a needle-like component with condition number 1e8 simply gets its lines close
   together near its axis);
-* arcs are cut every ``pi/4`` of turn, and each piece around its foot point (closest to
-  the lighter robot) geometrically, where the kernels of (35)-(36) change fastest.
+* arcs are cut every ``pi/2`` of turn.  (The kernels of (35)-(36) need nothing more: on
+  an Apollonius circle ``|(q - p_a)/w_a^2 - (q - p_b)/w_b^2| = |1/w_a^2 - 1/w_b^2| R`` is
+  constant, and on a bisector too, so the kernels are linear in ``q``.)
 
 With 16 nodes per panel this gives ~1e-13 relative accuracy (measured against a reference
 with four times finer panels and 24 nodes).  A safety net halves any panel whose
@@ -78,9 +79,6 @@ _RELEVANT_SIGMAS = 9.0
 _EDGE_SKIP_SIGMAS = 11.5
 #: Largest angle (radians) a panel may subtend on a circle.
 _MAX_PANEL_ANGLE = 0.25 * np.pi
-#: Kernel break points: ``foot * _KERNEL_FIRST * _KERNEL_RATIO^k`` either side of the foot point.
-_KERNEL_FIRST = 2.0
-_KERNEL_RATIO = 4.0
 #: Safety net: a panel is halved when its two highest Legendre coefficients exceed this
 #: fraction of the scale of the cells it bounds (catching only panels the layout left
 #: clearly unresolved), at most ``_MAX_DEPTH`` times and ``_MAX_REFINED`` panels a round.
@@ -116,9 +114,12 @@ class Components:
 
 def components(mixture: GaussianMixture, domain: Domain) -> Components:
     """Constants of the mixture's components with positive weight."""
-    keep = mixture.weights > 0
-    mu = mixture.means[keep]
-    S = mixture.covariances[keep]
+    weights = mixture.weights
+    mu = mixture.means
+    S = mixture.covariances
+    if not (weights > 0).all():
+        keep = weights > 0
+        weights, mu, S = weights[keep], mu[keep], S[keep]
     sxx, sxy, syy = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
     # det > 0 is guaranteed by GaussianMixture; guard rounding for condition numbers ~1e16.
     det = np.maximum(sxx * syy - sxy * sxy, 1e-300 * sxx * syy)
@@ -127,27 +128,28 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
     beta = sxy / syy
     xmin, xmax = domain[0], domain[1]
     sx = np.sqrt(sxx)
-    left = (mu[:, 0] - xmin) <= _EDGE_SKIP_SIGMAS * sx
-    right = (xmax - mu[:, 0]) <= _EDGE_SKIP_SIGMAS * sx
-    # Break-line families: y = mu_y; x - beta y = mu_x - beta mu_y; y = y_L; y = y_R.
+    mux, muy = mu[:, 0], mu[:, 1]
+    left = (mux - xmin) <= _EDGE_SKIP_SIGMAS * sx
+    right = (xmax - mux) <= _EDGE_SKIP_SIGMAS * sx
+    # Break-line families (module docstring): y = mu_y; the conditional mean line
+    # x - beta y = mu_x - beta mu_y; for components near an edge, y = y_L and y = y_R where
+    # that line meets the edge.  Rows: unit normal (ex, ey), offset c, width om.
+    norm = np.sqrt(1.0 + beta * beta)
     G = mu.shape[0]
-    one, zero = np.ones(G), np.zeros(G)
-    norm = np.hypot(1.0, beta)
-    ex = [zero, one / norm, zero, zero]
-    ey = [one, -beta / norm, one, one]
-    cc = [mu[:, 1], (mu[:, 0] - beta * mu[:, 1]) / norm]
-    om = [sy, sc / norm]
-    use = [np.ones(G, bool), np.ones(G, bool)]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for edge, flag in ((xmin, left), (xmax, right)):
-            ye = mu[:, 1] + (edge - mu[:, 0]) / beta
-            cc.append(ye)
-            om.append(sc / np.abs(beta))
-            use.append(flag & (np.abs(ye - mu[:, 1]) < _RELEVANT_SIGMAS * sy))
-    use_a = np.stack(use, 1) & np.isfinite(np.stack(cc, 1)) & (np.stack(om, 1) > 0)
-    use_a &= np.isfinite(np.stack(om, 1))
+    rows = np.empty((4, 4, G))
+    rows[0, 0], rows[0, 1], rows[0, 2], rows[0, 3] = 0.0, 1.0, muy, sy
+    rows[1, 0], rows[1, 1] = 1.0 / norm, -beta / norm
+    rows[1, 2], rows[1, 3] = (mux - beta * muy) / norm, sc / norm
+    use = [np.ones(G, dtype=bool), np.ones(G, dtype=bool)]
+    nz = beta != 0.0
+    safe = np.where(nz, beta, 1.0)
+    for r, edge, flag in ((2, xmin, left), (3, xmax, right)):
+        ye = muy + (edge - mux) / safe
+        rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3] = 0.0, 1.0, ye, sc / np.abs(safe)
+        use.append(flag & nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy))
+    lines = rows.transpose(0, 2, 1)[np.array(use)]  # (L, 4)
     return Components(
-        weight=mixture.weights[keep],
+        weight=weights,
         mu=mu,
         sy=sy,
         beta=beta,
@@ -155,9 +157,9 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
         norm_y=_INV_SQRT_2PI / sy,
         left=np.flatnonzero(left),
         right=np.flatnonzero(right),
-        line_e=np.stack((np.stack(ex, 1)[use_a], np.stack(ey, 1)[use_a]), axis=1),
-        line_c=np.stack(cc, 1)[use_a],
-        line_om=np.stack(om, 1)[use_a],
+        line_e=lines[:, :2],
+        line_c=lines[:, 2],
+        line_om=lines[:, 3],
     )
 
 
@@ -184,8 +186,14 @@ def green_values(
     z = (xm - 2.0 * mc) / sc
     phi = np.exp(-0.5 * z * z)
     phi *= _INV_SQRT_2PI
-    cdf = ndtr(z)  # accurate where it is small ...
-    ccdf = ndtr(-z)  # ... and its complement where that is
+    # One tail evaluation t = Phi(-|z|) gives both Phi(z) and 1 - Phi(z) to full relative
+    # accuracy: Phi(z) = t where z < 0 and 1 - t elsewhere (blended arithmetically).
+    # (Adding 0 or 1 - 2t to t is exact where the result is the small tail.)
+    t = ndtr(-np.abs(z))
+    gap = 1.0 - 2.0 * t
+    neg = z < 0.0
+    cdf = t + gap * ~neg
+    ccdf = t + gap * neg
     m2s2 = mc * mc + sc * sc
     sphi = sc * phi
     xs = xm * sphi
@@ -256,6 +264,8 @@ class Pieces:
     kappa: Array
     lo: Array
     hi: Array
+    start: Array  # (P, 2) q(lo)
+    end: Array  # (P, 2) q(hi)
 
     @property
     def size(self) -> int:
@@ -285,32 +295,26 @@ class PieceIntegrals:
     unconverged: int
 
 
-def _points(pieces: Pieces, pid: IntArray, s: Array) -> Array:
-    A, B = curve_offsets(pieces.kappa[pid], s)
-    return pieces.q0[pid] + A[:, None] * pieces.t[pid] + B[:, None] * pieces.n[pid]
-
-
 def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     """Crossings ``(piece, s)`` of the pieces with the break lines (module docstring)."""
-    P = pieces.size
     E, c0, om = comp.line_e, comp.line_c, comp.line_om
     if E.shape[0] == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     # Range of e . q over each piece (conservative): the chord's end points widened by
     # the sagitta, or the whole circle for arcs of more than half a turn.
-    ends = _points(pieces, np.tile(np.arange(P), 2), np.concatenate((pieces.lo, pieces.hi)))
-    le = ends @ E.T  # (2P, L)
-    l0, l1 = le[:P], le[P:]
+    l0 = pieces.start @ E.T  # (P, L)
+    l1 = pieces.end @ E.T
     lmin, lmax = np.minimum(l0, l1), np.maximum(l0, l1)
     kap = pieces.kappa
-    if np.any(kap > 0):
-        R = np.where(kap > 0, 1.0 / np.where(kap > 0, kap, 1.0), 0.0)
-        ang = kap * (pieces.hi - pieces.lo)
+    cv = np.flatnonzero(kap > 0)
+    if cv.size:
+        R = 1.0 / kap[cv]
+        ang = kap[cv] * (pieces.hi[cv] - pieces.lo[cv])
         sag = (2.0 * R * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None]
         big = (ang > np.pi)[:, None]
-        lc = (pieces.q0 + R[:, None] * pieces.n) @ E.T
-        lmin = np.where(big, lc - R[:, None], lmin - sag)
-        lmax = np.where(big, lc + R[:, None], lmax + sag)
+        lc = (pieces.q0[cv] + R[:, None] * pieces.n[cv]) @ E.T
+        lmin[cv] = np.where(big, lc - R[:, None], lmin[cv] - sag)
+        lmax[cv] = np.where(big, lc + R[:, None], lmax[cv] + sag)
     step = _BREAK_STEP * om
     kmax = int(_BREAK_SPAN // _BREAK_STEP)
     klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
@@ -325,14 +329,12 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     kk = np.arange(combo.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
     kk = kk + np.repeat(klo.ravel()[idx], cnt)
     pi_, li = np.divmod(combo, E.shape[0])
-    e = E[li]
-    t, n, q0 = pieces.t[pi_], pieces.n[pi_], pieces.q0[pi_]
+    # e . t, e . n, e . q0 for every (piece, line) pair, then pick the combinations.
+    et = (pieces.t @ E.T).ravel()[combo]
+    en = (pieces.n @ E.T).ravel()[combo]
+    eq = (pieces.q0 @ E.T).ravel()[combo]
     roots = crossing_parameters(
-        kap[pi_],
-        np.zeros(pi_.size),
-        np.einsum("ij,ij->i", e, t),
-        np.einsum("ij,ij->i", e, n),
-        np.einsum("ij,ij->i", e, q0) - (c0[li] + kk * step.ravel()[li]),
+        kap[pi_], np.zeros(pi_.size), et, en, eq - (c0[li] + kk * step[li])
     )  # (M, 2)
     lo, hi = pieces.lo[pi_, None], pieces.hi[pi_, None]
     curved = kap[pi_, None] > 0
@@ -342,27 +344,9 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     return pi_[r], s[r, c]
 
 
-def _kernel_breaks(pieces: Pieces, foot: Array) -> tuple[IntArray, Array]:
-    """Break points ``0, +-first foot, +-first ratio foot, ...`` (``foot`` = distance from the
-    lighter robot to its curve, the scale on which the kernels of (35)-(36) change)."""
-    reach = np.maximum(np.abs(pieces.lo), np.abs(pieces.hi)) / foot
-    sel = np.flatnonzero(reach > _KERNEL_FIRST)
-    if sel.size == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0)
-    lv = np.log(reach[sel] / _KERNEL_FIRST) / np.log(_KERNEL_RATIO)
-    levels = np.minimum(np.ceil(lv).astype(np.int64) + 1, 60)
-    cnt = 2 * levels + 1
-    pid = np.repeat(sel, cnt)
-    k = np.arange(pid.size) - np.repeat(np.cumsum(cnt) - cnt + levels, cnt)  # -levels..levels
-    mag = _KERNEL_FIRST * _KERNEL_RATIO ** (np.abs(k) - 1.0)
-    s = np.where(k == 0, 0.0, np.sign(k) * foot[pid] * mag)
-    ok = (s > pieces.lo[pid]) & (s < pieces.hi[pid])
-    return pid[ok], s[ok]
-
-
-def _initial_panels(pieces: Pieces, comp: Components, foot: Array) -> tuple[IntArray, Array, Array]:
-    """Panels ``(piece, a, b)``: the pieces cut at the break lines, at the kernel break
-    points and every ``_MAX_PANEL_ANGLE`` of turn."""
+def _initial_panels(pieces: Pieces, comp: Components) -> tuple[IntArray, Array, Array]:
+    """Panels ``(piece, a, b)``: the pieces cut at the break lines and every
+    ``_MAX_PANEL_ANGLE`` of turn."""
     P = pieces.size
     length = pieces.hi - pieces.lo
     nang = np.ceil(pieces.kappa * length / _MAX_PANEL_ANGLE).astype(np.int64)
@@ -376,9 +360,8 @@ def _initial_panels(pieces: Pieces, comp: Components, foot: Array) -> tuple[IntA
         pid.append(ap)
         s.append(pieces.lo[ap] + length[ap] * (j / nang[ap]))
     fp, fs = _feature_breaks(pieces, comp)
-    kp, ks = _kernel_breaks(pieces, foot)
-    pid = np.concatenate(pid + [fp, kp])
-    s = np.concatenate(s + [fs, ks])
+    pid = np.concatenate(pid + [fp])
+    s = np.concatenate(s + [fs])
     order = np.lexsort((s, pid))
     pid, s = pid[order], s[order]
     same = (pid[1:] == pid[:-1]) & (s[1:] > s[:-1])
@@ -391,7 +374,6 @@ def integrate_pieces(
     minus: IntArray,
     n_cells: int,
     density_pieces: NDArray[np.bool_],
-    foot: Array,
     comp: Components,
     domain: Domain,
     atol: float,
@@ -401,7 +383,7 @@ def integrate_pieces(
     the final nodes of ``density_pieces``.
 
     ``plus``/``minus`` are the cells each piece adds to / subtracts from (``n_cells`` for
-    none); ``foot`` is each piece's kernel scale (``inf`` for none).  Panels come from
+    none).  Panels come from
     :func:`_initial_panels`, ``GL_NODES`` nodes each.  Safety net: a panel is halved when
     its integrand's two highest Legendre coefficients (per component and variant, times the
     component's weight) exceed ``max(atol, rtol * scale, rounding)``, ``scale`` being the
@@ -419,30 +401,30 @@ def integrate_pieces(
             0,
             0,
         )
-    pid, a, b = _initial_panels(pieces, comp, foot)
+    pid, a, b = _initial_panels(pieces, comp)
     vals, absum, tail, nodes = _panel_values(pieces, density_pieces, comp, domain, pid, a, b)
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
-    # Cells' scales from the first evaluation: (cells + 1, 3G).
-    cell_abs = np.zeros((n_cells + 1, 3 * G))
-    np.add.at(
-        cell_abs, np.concatenate((plus[pid], minus[pid])), np.concatenate((absum, absum), 1).T
-    )
+    # Cells' scales from the first evaluation (panels are sorted by piece).
+    starts = np.flatnonzero(np.concatenate(([True], pid[1:] != pid[:-1])))
+    piece_abs = np.zeros((P, 3 * G))
+    piece_abs[pid[starts]] = np.add.reduceat(absum, starts, axis=1).T
+    inc = np.zeros((n_cells + 1, P))
+    inc[plus, np.arange(P)] = 1.0
+    inc[minus, np.arange(P)] = 1.0
+    cell_abs = inc @ piece_abs  # (cells + 1, 3G)
     absL, absR = cell_abs[:, :G], cell_abs[:, G : 2 * G]
     use_r = absR < absL
     mass_scale = np.minimum(absL, absR) @ wg
     dens_scale = cell_abs[:, 2 * G :] @ wg
     mass_scale[n_cells] = dens_scale[n_cells] = np.inf
-    need_l = np.minimum(
-        np.where(use_r[plus], np.inf, mass_scale[plus, None]),
-        np.where(use_r[minus], np.inf, mass_scale[minus, None]),
-    )
-    need_r = np.minimum(
-        np.where(use_r[plus], mass_scale[plus, None], np.inf),
-        np.where(use_r[minus], mass_scale[minus, None], np.inf),
-    )
-    need_f = np.broadcast_to(np.minimum(dens_scale[plus], dens_scale[minus])[:, None], (P, G))
-    piece_tol = np.maximum(atol, rtol * np.concatenate((need_l, need_r, need_f), axis=1)).T
+    sp, sm = mass_scale[plus, None], mass_scale[minus, None]
+    rp, rm = use_r[plus], use_r[minus]
+    piece_tol = np.empty((3, P, G))
+    np.minimum(np.where(rp, np.inf, sp), np.where(rm, np.inf, sm), out=piece_tol[0])
+    np.minimum(np.where(rp, sp, np.inf), np.where(rm, sm, np.inf), out=piece_tol[1])
+    piece_tol[2] = np.minimum(dens_scale[plus], dens_scale[minus])[:, None]
+    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(0, 2, 1).reshape(3 * G, P))
     eps64 = 64.0 * np.finfo(np.float64).eps
     budget = max(_MAX_REFINED, 4 * pid.size)
     acc = []
@@ -472,7 +454,9 @@ def integrate_pieces(
         pid, vals, absum = pid[order], vals[:, order], absum[:, order]
         nodes = (nodes[0][order], nodes[1][order])
     # Sum the panels of each piece (panels are sorted by piece).
-    first = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
+    first = (
+        starts if len(acc) == 1 else np.flatnonzero(np.concatenate(([True], pid[1:] != pid[:-1])))
+    )
     green = np.zeros((P, 10 * G))
     green[pid[first]] = np.add.reduceat(
         np.concatenate((vals, absum[: 2 * G]), axis=0), first, axis=1
@@ -520,23 +504,22 @@ def _panel_values(
     m = pid.size
     k = xg.size
     G = comp.size
-    half = 0.5 * (b - a)
-    s = ((0.5 * (a + b))[:, None] + half[:, None] * xg).ravel()
-    npid = np.repeat(pid, k)
-    kap = pieces.kappa[npid]
+    half = (0.5 * (b - a))[:, None]
+    s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
+    kap = pieces.kappa[pid][:, None]
     A, B = curve_offsets(kap, s)
-    t, n = pieces.t[npid], pieces.n[npid]
-    qx = pieces.q0[npid, 0] + A * t[:, 0] + B * n[:, 0]
-    qy = pieces.q0[npid, 1] + A * t[:, 1] + B * n[:, 1]
+    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
+    qx = (q0[:, 0, None] + A * t[:, 0, None] + B * n[:, 0, None]).ravel()
+    qy = (q0[:, 1, None] + A * t[:, 1, None] + B * n[:, 1, None]).ravel()
     ks = kap * s
-    ty = np.cos(ks) * t[:, 1] + np.sin(ks) * n[:, 1]
-    w = (half[:, None] * wgl).ravel()
+    ty = (np.cos(ks) * t[:, 1, None] + np.sin(ks) * n[:, 1, None]).ravel()
+    w = (half * wgl).ravel()
     V, f = green_values(qx, qy, comp, domain, weight=w * ty)
     vals = V.reshape(8 * G, m, k).sum(axis=2)
     chk = np.empty((3, G, m * k))
     chk[0] = V[0]
     chk[1] = V[4]
-    np.multiply(f, w * density_pieces[npid], out=chk[2])
+    np.multiply(f, (half * wgl * density_pieces[pid][:, None]).ravel(), out=chk[2])
     chk = chk.reshape(3 * G, m, k)
     absum = np.abs(chk).sum(axis=2)
     coef = np.abs(chk @ _TAIL.T)  # (3G, m, 2); includes w_m and the half length
