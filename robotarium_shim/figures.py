@@ -10,8 +10,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.patches import Ellipse, Rectangle
 
+from controllers.cells import cell_geometry
 from controllers.config import Scenario
-from controllers.coverage import shared_boundary_samples
 
 TARGET_COLORS = ("#e75480", "#2bb39a", "#8e6bd8", "#d98b2b")
 ESTIMATE_COLORS = ("#1f4fd1", "#c41cc4", "#4b2a8a", "#8a4b12")
@@ -20,18 +20,11 @@ AERIAL_COLOR = "#f2c400"
 
 
 def cell_boundary_polylines(points, weights, domain, spacing: float = 0.004) -> list[np.ndarray]:
-    """Polylines ``(K,2)`` of the weighted Voronoi boundaries inside the arena."""
-    lines = []
-    for _i, _j, q, _ds, shared in shared_boundary_samples(
-        np.asarray(points, float), np.asarray(weights, float), tuple(domain), spacing
-    ):
-        if not np.any(shared):
-            continue
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], shared.astype(int), [0]))))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
-            if b - a >= 2:
-                lines.append(q[a:b])
-    return lines
+    """Polylines ``(K,2)`` of the weighted Voronoi boundaries inside the arena, drawn from
+    the exact cell geometry (arcs and segments with exact end points, sampled every
+    ``spacing`` m for plotting)."""
+    geometry = cell_geometry(np.asarray(points, float), np.asarray(weights, float), tuple(domain))
+    return geometry.polylines(spacing)
 
 
 def _draw_zone(ax: Axes, scenario: Scenario) -> None:
