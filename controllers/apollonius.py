@@ -249,9 +249,9 @@ def crossing_parameters(kappa: Array, A2: Array, Ba: Array, Bb: Array, C: Array)
     qa = A2 + 0.5 * Bb * kappa + 0.25 * C * kappa * kappa
     qb = Ba
     qc = C
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         disc = qb * qb - 4.0 * qa * qc
-        sq = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+        sq = np.sqrt(disc)  # NaN where there is no real root
         qq = -0.5 * (qb + np.copysign(sq, qb))
         tau = np.empty(qq.shape + (2,))
         np.divide(qq, qa, out=tau[..., 0])

@@ -83,6 +83,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from itertools import combinations
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -116,24 +117,37 @@ def validate_inputs(
     p = np.asarray(positions, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1:
         raise ValueError(f"positions must have shape (N,2) with N >= 1, got {p.shape}")
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise ValueError(f"positions must be finite, got {p.tolist()}")
     w = np.asarray(weights, dtype=np.float64).ravel()
     if w.shape != (p.shape[0],):
         raise ValueError(f"weights must have shape ({p.shape[0]},), got {w.shape}")
-    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+    if not (np.isfinite(w).all() and (w > 0).all()):
         raise ValueError(f"weights must be positive and finite, got {w.tolist()}")
-    d = tuple(float(v) for v in np.asarray(domain, dtype=np.float64).ravel())
-    if len(d) != 4 or not (d[0] < d[1] and d[2] < d[3]) or not all(np.isfinite(d)):
+    if isinstance(domain, tuple) and len(domain) == 4:
+        d = tuple(map(float, domain))
+    else:
+        d = tuple(float(v) for v in np.asarray(domain, dtype=np.float64).ravel())
+    if len(d) != 4 or not (d[0] < d[1] and d[2] < d[3]) or not np.isfinite(d).all():
         raise ValueError(
             f"domain must be (xmin, xmax, ymin, ymax) with xmin<xmax, ymin<ymax, got {d}"
         )
-    order = np.lexsort((p[:, 1], p[:, 0]))
-    same = np.all(p[order[1:]] == p[order[:-1]], axis=1)
-    if np.any(same):
-        k = int(np.flatnonzero(same)[0])
-        a, b = sorted((int(order[k]), int(order[k + 1])))
-        raise ValueError(f"robots {a} and {b} are at the same point {p[a].tolist()}")
+    n = p.shape[0]
+    if n > 1:
+        if n <= 32:
+            same = (p[:, None, 0] == p[None, :, 0]) & (p[:, None, 1] == p[None, :, 1])
+            same[np.arange(n), np.arange(n)] = False
+            hit = same.any()
+        else:
+            order = np.lexsort((p[:, 1], p[:, 0]))
+            hit = (p[order[1:]] == p[order[:-1]]).all(axis=1).any()
+        if hit:
+            for a in range(n):
+                b = np.flatnonzero((p[a + 1 :] == p[a]).all(axis=1))
+                if b.size:
+                    raise ValueError(
+                        f"robots {a} and {a + 1 + int(b[0])} are at the same point {p[a].tolist()}"
+                    )
     return p, w, d  # type: ignore[return-value]
 
 
@@ -363,8 +377,12 @@ def cell_geometry(
         ValueError: bad shapes or values, or two robots at the same point.
     """
     p, w, d = validate_inputs(positions, weights, domain)
-    n = p.shape[0]
-    use_prune = n >= PRUNE_MIN_ROBOTS if prune is None else bool(prune)
+    return geometry_of_valid(p, w, d, prune)
+
+
+def geometry_of_valid(p: Array, w: Array, d: Domain, prune: bool | None = None) -> CellGeometry:
+    """:func:`cell_geometry` for inputs already checked by :func:`validate_inputs`."""
+    use_prune = p.shape[0] >= PRUNE_MIN_ROBOTS if prune is None else bool(prune)
     geo = _build(p, w, d, use_prune)
     if use_prune and not _passes(geo):
         geo = _replace(_build(p, w, d, False), fell_back=True)
@@ -403,8 +421,7 @@ _COARSE_PER_ROBOT = 1.0 / 8.0
 _REFINE_LEVELS = 3
 
 
-@dataclass(frozen=True)
-class _Blocks:
+class _Blocks(NamedTuple):
     """Block cover of the arena: a ``nbx x nby`` grid, block ``b = iy * nbx + ix``, and each
     block's members (ascending, padded with -1 at the end)."""
 
@@ -551,7 +568,7 @@ def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntA
     ok = B >= 0  # rows are ascending with -1 padding last, so A >= 0 too
     adj = np.zeros((n, n), dtype=bool)
     adj[A[ok], B[ok]] = True
-    I, J = np.nonzero(adj)  # row-major: sorted pairs, I < J
+    I, J = adj.nonzero()  # row-major: sorted pairs, I < J
     if c < 3:
         return I, J, np.zeros((I.size, 0), dtype=np.int64)
     index = np.zeros((n, n), dtype=np.int64)
@@ -564,7 +581,7 @@ def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntA
     mark[index[x, y], z] = True
     mark[index[x, z], y] = True
     mark[index[y, z], x] = True
-    rows, cols = np.nonzero(mark)
+    rows, cols = mark.nonzero()
     counts = np.bincount(rows, minlength=I.size)
     starts = np.cumsum(counts) - counts
     klist = np.full((I.size, int(counts.max(initial=0))), -1, dtype=np.int64)
@@ -730,7 +747,7 @@ def _pair_pieces(
     ok[:, -1] = curved
     with np.errstate(invalid="ignore"):
         ok &= hi > lo
-    rows, cols_ = np.nonzero(ok)
+    rows, cols_ = ok.nonzero()
     ilo, ihi = lo[rows, cols_], hi[rows, cols_]
     qm = _points(q0[rows], tan[rows], nrm[rows], kappa[rows], 0.5 * (ilo + ihi))
     margin = 1e-12 * max(xmax - xmin, ymax - ymin)
@@ -740,7 +757,7 @@ def _pair_pieces(
         & (qm[:, 1] > ymin + margin)
         & (qm[:, 1] < ymax - margin)
     )
-    sel = np.flatnonzero(inbox)
+    sel = inbox.nonzero()[0]
     sel = sel[_on_boundary(qm[sel], inner[rows[sel]], outer[rows[sel]], p, w, blocks, d, _TIE_RTOL)]
     rows, cols_, ilo, ihi = rows[sel], cols_[sel], ilo[sel], ihi[sel]
     rows, ilo, ihi = _merge_runs(rows, cols_, ilo, ihi, S[:, 0], period, ncut)
@@ -799,7 +816,7 @@ def _merge_runs(
     # the first cut: join them into one run.
     newrow = np.ones(r_rows.size, dtype=bool)
     newrow[1:] = r_rows[1:] != r_rows[:-1]
-    fr = np.flatnonzero(newrow)
+    fr = newrow.nonzero()[0]
     lr = np.append(fr[1:] - 1, r_rows.size - 1)
     join = (fr != lr) & r_wrap[lr] & (r_lo[fr] == first_cut[r_rows[fr]])
     if join.any():
@@ -836,7 +853,7 @@ def _edge_pieces(
     # Distance to each edge line (inward normals) and coordinate along it.
     off = rel[..., 0] * _EDGE_DIR[:, 1] - rel[..., 1] * _EDGE_DIR[:, 0]
     u = rel[..., 0] * _EDGE_DIR[:, 0] + rel[..., 1] * _EDGE_DIR[:, 1]
-    r, e = np.nonzero((np.abs(off) <= tol) & (u > 0.0) & (u < elen))
+    r, e = ((np.abs(off) <= tol) & (u > 0.0) & (u < elen)).nonzero()
     u = np.concatenate((u[r, e], np.zeros(4), elen))
     e = np.concatenate((e, _EDGES, _EDGES))
     order = np.lexsort((u, e))

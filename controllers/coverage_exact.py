@@ -18,12 +18,12 @@ the origin.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.cells import CellGeometry, cell_geometry
+from controllers.cells import CellGeometry, geometry_of_valid
 from controllers.density import GaussianMixture
 from controllers.gaussian_integrals import (
     PieceIntegrals,
@@ -36,8 +36,7 @@ Array = NDArray[np.float64]
 Domain = tuple[float, float, float, float]
 
 
-@dataclass(frozen=True)
-class ExactResult:
+class ExactResult(NamedTuple):
     masses: Array
     first_moments: Array
     centroids: Array
@@ -59,29 +58,41 @@ def exact_coverage(
 ) -> ExactResult:
     """Coverage quantities on the exact cells (inputs already validated)."""
     n = p.shape[0]
-    geo = cell_geometry(p, w, d) if geometry is None else geometry
+    geo = geometry_of_valid(p, w, d) if geometry is None else geometry
     comp = components(mixture, d)
     # Pieces: the shared pieces, then the left and right edge pieces (the top and bottom
-    # edges carry no "G dy").
+    # edges carry no "G dy"); an edge piece is the line q0 + s t, t = (0, +-1).
     na = geo.arc_s.shape[0]
-    vert = (geo.edge_side == 1) | (geo.edge_side == 3)
+    vert = (geo.edge_side & 1).nonzero()[0]  # sides 1 (right) and 3 (left)
+    ne = vert.size
     es, ee = geo.edge_start[vert], geo.edge_end[vert]
-    elen = np.abs(ee[:, 1] - es[:, 1])
-    et = np.zeros_like(es)
-    et[:, 1] = np.sign(ee[:, 1] - es[:, 1])
+    P = na + ne
+    t = np.zeros((P, 2))
+    t[:na] = geo.arc_t
+    t[na:, 1] = np.sign(ee[:, 1] - es[:, 1])
+    nrm = np.zeros((P, 2))
+    nrm[:na] = geo.arc_n
+    kappa = np.zeros(P)
+    kappa[:na] = geo.arc_kappa
+    lo = np.zeros(P)
+    lo[:na] = geo.arc_s[:, 0]
+    hi = np.empty(P)
+    hi[:na] = geo.arc_s[:, 1]
+    hi[na:] = np.abs(ee[:, 1] - es[:, 1])
     pieces = Pieces(
         q0=np.concatenate((geo.arc_q0, es)),
-        t=np.concatenate((geo.arc_t, et)),
-        n=np.concatenate((geo.arc_n, np.zeros_like(es))),
-        kappa=np.concatenate((geo.arc_kappa, np.zeros(elen.size))),
-        lo=np.concatenate((geo.arc_s[:, 0], np.zeros(elen.size))),
-        hi=np.concatenate((geo.arc_s[:, 1], elen)),
+        t=t,
+        n=nrm,
+        kappa=kappa,
+        lo=lo,
+        hi=hi,
         start=np.concatenate((geo.arc_start, es)),
         end=np.concatenate((geo.arc_end, ee)),
     )
     plus = np.concatenate((geo.arc_outer, geo.edge_owner[vert]))
-    minus = np.concatenate((geo.arc_inner, np.full(elen.size, n)))
-    dens = np.zeros(pieces.size, dtype=bool)
+    minus = np.full(P, n)
+    minus[:na] = geo.arc_inner
+    dens = np.zeros(P, dtype=bool)
     if jacobian:
         dens[:na] = True
     # Absolute accuracy floor of the quadrature: a cell's centroid moves by at most
@@ -92,7 +103,6 @@ def exact_coverage(
     G = comp.size
     # Per cell, component and variant: the signed sums and the absolute sums of its pieces,
     # via the signed incidence matrix (cells x pieces).
-    P = pieces.size
     inc = np.zeros((n + 1, P))
     cols = np.arange(P)
     inc[plus, cols] = 1.0
@@ -173,7 +183,7 @@ def _jacobian(
         idx += _OFFSETS
         np.add.at(J.reshape(-1), (idx[:, :, None] * (2 * n) + idx[:, None, :]).ravel(), X.ravel())
     diag = np.arange(2 * n)
-    J[diag, diag] += np.repeat(eps / denom, 2)
+    J[diag, diag] += (eps / denom).repeat(2)
     return J
 
 

@@ -53,13 +53,13 @@ integrand's two highest Legendre coefficients are large compared with the cells 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtr
 
-from controllers.apollonius import crossing_parameters, curve_offsets
+from controllers.apollonius import crossing_parameters
 from controllers.density import GaussianMixture
 
 Array = NDArray[np.float64]
@@ -87,8 +87,7 @@ _MAX_DEPTH = 40
 _MAX_REFINED = 20000
 
 
-@dataclass(frozen=True)
-class Components:
+class Components(NamedTuple):
     """Per-component constants of a :class:`GaussianMixture` (see the module docstring).
 
     ``line_*`` describe the break lines ``line_e . q = line_c`` with widths ``line_om``
@@ -239,8 +238,12 @@ def _edge_terms(
     """Subtract, in place, the conditional moments beyond ``edge`` for components ``k``
     (rows of the ``(G, M)`` arrays): ``sign = -1`` for the left edge (the part left of it),
     ``+1`` for the right edge (the part right of it)."""
-    whole = k.size == comp.size
-    idx = slice(None) if whole else k
+    if k.size == comp.size:
+        idx: slice | IntArray = slice(None)
+    elif k[-1] - k[0] + 1 == k.size:  # a contiguous run: use views, not copies
+        idx = slice(int(k[0]), int(k[-1]) + 1)
+    else:
+        idx = k
     mck = mc[idx]
     sck = comp.sc[idx, None]
     e_m = (edge - comp.mu[idx, 0, None]) + mck
@@ -253,8 +256,7 @@ def _edge_terms(
     d2[idx] -= m2s2[idx] * ce + sign * e_m * sphie
 
 
-@dataclass(frozen=True)
-class Pieces:
+class Pieces(NamedTuple):
     """Boundary pieces to integrate along: ``q(s) = q0 + A(s) t + B(s) n``, ``s in [lo, hi]``
     (see :func:`controllers.apollonius.curve_offsets`)."""
 
@@ -272,8 +274,7 @@ class Pieces:
         return int(self.lo.size)
 
 
-@dataclass(frozen=True)
-class PieceIntegrals:
+class PieceIntegrals(NamedTuple):
     """Result of :func:`integrate_pieces`.
 
     Attributes:
@@ -306,28 +307,30 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     l1 = pieces.end @ E.T
     lmin, lmax = np.minimum(l0, l1), np.maximum(l0, l1)
     kap = pieces.kappa
-    cv = np.flatnonzero(kap > 0)
-    if cv.size:
-        R = 1.0 / kap[cv]
-        ang = kap[cv] * (pieces.hi[cv] - pieces.lo[cv])
-        sag = (2.0 * R * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None]
-        big = (ang > np.pi)[:, None]
-        lc = (pieces.q0[cv] + R[:, None] * pieces.n[cv]) @ E.T
-        lmin[cv] = np.where(big, lc - R[:, None], lmin[cv] - sag)
-        lmax[cv] = np.where(big, lc + R[:, None], lmax[cv] + sag)
+    curved = kap > 0
+    R = np.divide(1.0, kap, out=np.zeros_like(kap), where=curved)[:, None]  # 0 for lines
+    ang = kap * (pieces.hi - pieces.lo)
+    sag = (2.0 * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None] * R
+    lmin -= sag
+    lmax += sag
+    big = ang > np.pi
+    if big.any():
+        lc = (pieces.q0[big] + R[big] * pieces.n[big]) @ E.T
+        lmin[big] = lc - R[big]
+        lmax[big] = lc + R[big]
     step = _BREAK_STEP * om
     kmax = int(_BREAK_SPAN // _BREAK_STEP)
     klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
     khi = np.minimum(np.floor((lmax - c0) / step), kmax)
     # A piece over which every factor changes by less than one step needs no break.
     count = np.where(lmax - lmin > step, np.maximum(khi - klo + 1.0, 0.0), 0.0).astype(np.int64)
-    idx = np.flatnonzero(count)
+    idx = count.ravel().nonzero()[0]
     if idx.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     cnt = count.ravel()[idx]
-    combo = np.repeat(idx, cnt)
-    kk = np.arange(combo.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    kk = kk + np.repeat(klo.ravel()[idx], cnt)
+    combo = idx.repeat(cnt)
+    kk = np.arange(combo.size) - (cnt.cumsum() - cnt).repeat(cnt)
+    kk = kk + klo.ravel()[idx].repeat(cnt)
     pi_, li = np.divmod(combo, E.shape[0])
     # e . t, e . n, e . q0 for every (piece, line) pair, then pick the combinations.
     et = (pieces.t @ E.T).ravel()[combo]
@@ -340,7 +343,7 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     curved = kap[pi_, None] > 0
     per = 2.0 * np.pi / np.where(curved, kap[pi_, None], 1.0)
     s = np.where(curved, lo + np.mod(roots - lo, per), roots)
-    r, c = np.nonzero((s > lo) & (s < hi))
+    r, c = ((s > lo) & (s < hi)).nonzero()
     return pi_[r], s[r, c]
 
 
@@ -350,13 +353,13 @@ def _initial_panels(pieces: Pieces, comp: Components) -> tuple[IntArray, Array, 
     P = pieces.size
     length = pieces.hi - pieces.lo
     nang = np.ceil(pieces.kappa * length / _MAX_PANEL_ANGLE).astype(np.int64)
-    more = np.flatnonzero(nang > 1)
+    more = (nang > 1).nonzero()[0]
     pid = [np.arange(P), np.arange(P)]
     s = [pieces.lo, pieces.hi]
     if more.size:
         cnt = nang[more] - 1
-        ap = np.repeat(more, cnt)
-        j = np.arange(ap.size) - np.repeat(np.cumsum(cnt) - cnt, cnt) + 1
+        ap = more.repeat(cnt)
+        j = np.arange(ap.size) - (cnt.cumsum() - cnt).repeat(cnt) + 1
         pid.append(ap)
         s.append(pieces.lo[ap] + length[ap] * (j / nang[ap]))
     fp, fs = _feature_breaks(pieces, comp)
@@ -403,12 +406,29 @@ def integrate_pieces(
         )
     pid, a, b = _initial_panels(pieces, comp)
     vals, absum, tail, nodes = _panel_values(pieces, density_pieces, comp, domain, pid, a, b)
+    starts = np.concatenate(([True], pid[1:] != pid[:-1])).nonzero()[0]
+    # Per piece (panels are sorted by piece): its absolute sums.  A cell's scale (below) is
+    # at least the scale of any one of its pieces (sum over components of the weighted
+    # smaller of the L and R absolute sums; for the density, of the density's), so panels
+    # whose tails are below rtol times their piece's scale pass whatever the cells; when all
+    # do (the usual case), the cells' scales are not needed.
+    eps64 = 64.0 * np.finfo(np.float64).eps  # rounding floor
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
-    # Cells' scales from the first evaluation (panels are sorted by piece).
-    starts = np.flatnonzero(np.concatenate(([True], pid[1:] != pid[:-1])))
+    sums = np.add.reduceat(absum, starts, axis=1)  # (3G, pieces present)
+    own_m = np.minimum(sums[:G], sums[G : 2 * G]).T @ wg
+    own_f = sums[2 * G :].T @ wg
+    counts = np.diff(np.append(starts, pid.size))
+    own = np.maximum(
+        sums * wq,
+        np.concatenate((own_m, own_m, own_f)).reshape(3, 1, -1).repeat(G, 1).reshape(3 * G, -1),
+    )
+    bound = np.maximum(np.maximum(rtol * own.repeat(counts, axis=1), eps64 * absum * wq), atol)
+    if (tail * wq <= bound).all():
+        return _collect(pieces, density_pieces, G, [(pid, vals, absum, nodes)], starts, 0)
+    # Cells' scales from the first evaluation.
     piece_abs = np.zeros((P, 3 * G))
-    piece_abs[pid[starts]] = np.add.reduceat(absum, starts, axis=1).T
+    piece_abs[pid[starts]] = sums.T
     inc = np.zeros((n_cells + 1, P))
     inc[plus, np.arange(P)] = 1.0
     inc[minus, np.arange(P)] = 1.0
@@ -425,7 +445,6 @@ def integrate_pieces(
     np.minimum(np.where(rp, sp, np.inf), np.where(rm, sm, np.inf), out=piece_tol[1])
     piece_tol[2] = np.minimum(dens_scale[plus], dens_scale[minus])[:, None]
     piece_tol = np.maximum(atol, rtol * piece_tol.transpose(0, 2, 1).reshape(3 * G, P))
-    eps64 = 64.0 * np.finfo(np.float64).eps
     budget = max(_MAX_REFINED, 4 * pid.size)
     acc = []
     unconverged = 0
@@ -445,6 +464,20 @@ def integrate_pieces(
         pid = np.concatenate((pid, pid))
         a, b = np.concatenate((a, mid)), np.concatenate((mid, b))
         vals, absum, tail, nodes = _panel_values(pieces, density_pieces, comp, domain, pid, a, b)
+    return _collect(pieces, density_pieces, G, acc, starts, unconverged)
+
+
+def _collect(
+    pieces: Pieces,
+    density_pieces: NDArray[np.bool_],
+    G: int,
+    acc: list,
+    starts: IntArray,
+    unconverged: int,
+) -> PieceIntegrals:
+    """Sum the accepted panels of each piece."""
+    P = pieces.size
+    pid, vals, absum, nodes = acc[0]
     if len(acc) > 1:
         pid = np.concatenate([x[0] for x in acc])
         vals = np.concatenate([x[1] for x in acc], axis=1)
@@ -453,13 +486,10 @@ def integrate_pieces(
         order = np.argsort(pid, kind="stable")
         pid, vals, absum = pid[order], vals[:, order], absum[:, order]
         nodes = (nodes[0][order], nodes[1][order])
-    # Sum the panels of each piece (panels are sorted by piece).
-    first = (
-        starts if len(acc) == 1 else np.flatnonzero(np.concatenate(([True], pid[1:] != pid[:-1])))
-    )
+        starts = np.concatenate(([True], pid[1:] != pid[:-1])).nonzero()[0]
     green = np.zeros((P, 10 * G))
-    green[pid[first]] = np.add.reduceat(
-        np.concatenate((vals, absum[: 2 * G]), axis=0), first, axis=1
+    green[pid[starts]] = np.add.reduceat(
+        np.concatenate((vals, absum[: 2 * G]), axis=0), starts, axis=1
     ).T
     sel = density_pieces[pid]
     return PieceIntegrals(
@@ -506,13 +536,19 @@ def _panel_values(
     G = comp.size
     half = (0.5 * (b - a))[:, None]
     s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
-    kap = pieces.kappa[pid][:, None]
-    A, B = curve_offsets(kap, s)
+    # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
+    # and the tangent's y-component cos(ks) t_y + sin(ks) n_y; one sine serves both.
+    ks = pieces.kappa[pid][:, None] * s
+    sk = np.sin(ks)
+    hk = 0.5 * ks
+    sh = np.sin(hk)
+    nz = ks != 0.0
+    A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
+    B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
     t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
     qx = (q0[:, 0, None] + A * t[:, 0, None] + B * n[:, 0, None]).ravel()
     qy = (q0[:, 1, None] + A * t[:, 1, None] + B * n[:, 1, None]).ravel()
-    ks = kap * s
-    ty = (np.cos(ks) * t[:, 1, None] + np.sin(ks) * n[:, 1, None]).ravel()
+    ty = ((1.0 - 2.0 * sh * sh) * t[:, 1, None] + sk * n[:, 1, None]).ravel()  # cos = 1 - 2 sin^2
     w = (half * wgl).ravel()
     V, f = green_values(qx, qy, comp, domain, weight=w * ty)
     vals = V.reshape(8 * G, m, k).sum(axis=2)
