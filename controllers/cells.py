@@ -41,28 +41,32 @@ maxdist(p_k, B)^2/w_k^2`` for every ``k``, so ``Psi(q) <= U_B``; and
 ``mindist(p_i, B) <= |q - p_i|``.  Hence ``mindist(p_i,B)^2/w_i^2 <= psi_i(q) <=
 U_B``.  QED.
 
-Candidate pairs are the pairs that are members of a common block.  *Every
-neighbour pair is a candidate*: a point ``q`` of the shared boundary of
-``S_i`` and ``S_j`` lies in some block ``B``, and by the lemma ``i, j in M_B``.
-For a candidate pair ``(i, j)`` the robots ``k`` whose tie curves cut the
-pair's curve are its *common candidates* (``(i,k)`` and ``(j,k)`` both
-candidate pairs).  That suffices: the shared boundary of ``i`` and ``j``
-changes status only at points where a third robot ``k`` ties, ``psi_k =
-psi_i = psi_j = Psi``; that point is in ``S_i, S_j, S_k`` and in some block,
-so all three are members of it and ``k`` is a common candidate.  The midpoint
-test is exact with the same lists: a point ``m`` of the pair's curve, in block
-``B``, is on the shared boundary iff ``i, j in M_B`` and no common candidate
-``k`` has ``psi_k(m) < psi_i(m)``.  (If ``i, j in M_B``, the owner ``o`` of
-``m`` is in ``M_B`` by the lemma, so ``(i,o)`` and ``(j,o)`` are candidate
-pairs and ``o`` is tested; conversely both conditions are necessary.)  Edge
-segments are owned by the weighted-nearest member of their midpoint's block,
-again exact by the lemma.  Comparisons use a relative slack of ``1e-9``, so
+*Refinement.*  A child block ``B' in B`` has ``M_B' in M_B``: ``U_B' <= U_B`` (the
+robot attaining ``U_B`` is itself a member of ``B``, and is nearer to every point of
+``B'``) and ``mindist(p_i, B') >= mindist(p_i, B)``.  So the blocks are built as a coarse
+grid (members looked for among all robots) refined 2x2 three times, each child's
+members looked for only among its parent's -- and a child's ``U`` may be computed over
+the parent's members only, since any subset of robots gives an upper bound on ``Psi``.
+
+Candidate pairs are the pairs that are members of a common (finest) block.  *Every
+neighbour pair is a candidate*: a point ``q`` of the shared boundary of ``S_i`` and
+``S_j`` lies in some block ``B``, and by the lemma ``i, j in M_B``.  The robots ``k`` whose
+tie curves cut the curve of a candidate pair ``(i, j)`` are those sharing a block with
+both.  That suffices: the shared boundary of ``i`` and ``j`` changes status only at points
+where a third robot ``k`` ties, ``psi_k = psi_i = psi_j = Psi``; that point is in ``S_i,
+S_j, S_k`` and in some block, so all three are members of it.  The midpoint test is exact
+with the block lists: a point ``m`` of the pair's curve, in block ``B``, is on the shared
+boundary iff ``i, j in M_B`` and no member ``k`` of ``B`` has ``psi_k(m) < psi_i(m)`` (the
+owner of ``m`` is a member of ``B`` by the lemma; conversely both conditions are
+necessary).  Edge segments are owned by the weighted-nearest member of their midpoint's
+block, again exact by the lemma.  Comparisons use a relative slack of ``1e-9``, so
 rounding can only add candidates.
 
-Each block's members are the robots near it, so for robots spread over the
-arena the candidate lists have bounded length and the work grows about
-linearly with ``N`` (the block/robot tables are ``O(N^2)`` booleans, a few
-hundred microseconds at ``N = 200``).
+Each block's members are the robots near it, so for robots spread over the arena the
+member lists have bounded length and the candidate pairs, their cut lists and the
+midpoint tests grow linearly with ``N`` (about 1.7 candidate pairs per true neighbour pair
+at ``N = 200``); the only quadratic parts are ``N x N`` boolean tables, well under a
+millisecond at ``N = 200``.
 
 Run-time check and fallback
 ---------------------------
@@ -73,9 +77,11 @@ reports it anyway.  What detects a missed or mis-cut piece is that a cell's
 contour is then no longer closed; we compute each area a second way,
 ``A'_i = -oint (y - ymin) dx``, which agrees with ``A_i`` for a closed contour
 and differs for an open one, and we require every robot strictly inside the
-arena to own at least one piece (its cell contains a disk around it).  When
-either check fails on pruned candidates the cells are recomputed from all
-pairs (``fell_back``).
+arena to own at least one piece (its cell contains a disk around it) and every edge
+segment to have an owner.  When any check fails on pruned candidates the cells are
+recomputed from all pairs (``fell_back``; that costs ``O(N^3)``: ~2 s at ``N = 100``,
+~40 s at ``N = 200``, and has never been needed outside tests that break the pruning on
+purpose).
 """
 
 from __future__ import annotations
@@ -721,7 +727,7 @@ def _pair_pieces(
         ak = 1.0 / (w_k * w_k)
         bx = 2.0 * (dix * ai - dkx * ak)
         by = 2.0 * (diy * ai - dky * ak)
-        A2[:, 4:] = (w_k - w_in) * (w_k + w_in) * ai * ak
+        A2[:, 4:] = (w_k - w_in) * (w_k + w_in) * ai * ak  # no cancellation for w_k ~ w_in
         if padded:
             A2[:, 4:][~valid_k] = np.nan
         Ba[:, 4:] = bx * tan[:, 0, None] + by * tan[:, 1, None]
@@ -732,17 +738,19 @@ def _pair_pieces(
     S = np.sort(cuts, axis=1)  # NaN last
     nfin = np.isfinite(S).sum(axis=1)
     curved = kappa > 0.0
-    period = np.where(curved, 2.0 * np.pi / np.where(curved, kappa, 1.0), np.inf)
+    period = np.divide(2.0 * np.pi, kappa, out=np.full(npairs, np.inf), where=curved)
     # Candidate intervals: consecutive cuts, plus a circle's wrap-around (last column).
     ncut = S.shape[1]
     lo = np.empty((npairs, ncut))
     hi = np.empty((npairs, ncut))
     lo[:, :-1] = S[:, :-1]
     hi[:, :-1] = S[:, 1:]
-    full = curved & (nfin == 0)
-    last = S[np.arange(npairs), np.maximum(nfin - 1, 0)]
-    lo[:, -1] = np.where(full, -0.5 * period, last)
-    hi[:, -1] = np.where(full, 0.5 * period, S[:, 0] + period)
+    lo[:, -1] = S[np.arange(npairs), np.maximum(nfin - 1, 0)]
+    hi[:, -1] = S[:, 0] + period
+    full = (nfin == 0) & curved  # a circle no line cuts: the whole circle
+    if full.any():
+        lo[full, -1] = -0.5 * period[full]
+        hi[full, -1] = 0.5 * period[full]
     ok = np.arange(ncut)[None, :] + 1 < nfin[:, None]
     ok[:, -1] = curved
     with np.errstate(invalid="ignore"):

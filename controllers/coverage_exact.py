@@ -158,19 +158,17 @@ def _jacobian(
     """
     n = p.shape[0]
     J = np.zeros((2 * n, 2 * n))
-    k = res.node_piece  # (K,) panels on shared pieces
-    if k.size:
+    iw2 = 1.0 / (w * w)
+    for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, m, 2)
         a = geo.arc_inner[k]
         b = geo.arc_outer[k]
-        q = res.node_q  # (K, m, 2)
         K, m = q.shape[0], q.shape[1]
-        iw2 = 1.0 / (w * w)
         # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
         ker = np.empty((K, m, 4))
         np.multiply(q - p[a][:, None, :], iw2[a][:, None, None], out=ker[..., :2])
         np.multiply(q - p[b][:, None, :], iw2[b][:, None, None], out=ker[..., 2:])
         diff = ker[..., :2] - ker[..., 2:]
-        fg = res.node_fw / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # f ds / g
+        fg = fw / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # f ds / g
         lhs = np.empty((K, m, 4))
         np.multiply(q - c[a][:, None, :], (fg / denom[a][:, None])[..., None], out=lhs[..., :2])
         np.multiply(q - c[b][:, None, :], (fg / denom[b][:, None])[..., None], out=lhs[..., 2:])

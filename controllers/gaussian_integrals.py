@@ -46,9 +46,11 @@ integrand changes much on any panel:
   an Apollonius circle ``|(q - p_a)/w_a^2 - (q - p_b)/w_b^2| = |1/w_a^2 - 1/w_b^2| R`` is
   constant, and on a bisector too, so the kernels are linear in ``q``.)
 
-With 16 nodes per panel this gives ~1e-13 relative accuracy (measured against a reference
-with four times finer panels and 24 nodes).  A safety net halves any panel whose
-integrand's two highest Legendre coefficients are large compared with the cells it bounds.
+With 16 nodes per panel (8 on panels where every factor changes by at most 2 widths, when
+there are many panels) this gives ~1e-13 to 3e-11 relative accuracy, measured against a
+reference with twelve times finer break lines and 24 nodes.  A safety net halves any panel
+whose integrand's two highest Legendre coefficients are large compared with the cells it
+bounds.
 """
 
 from __future__ import annotations
@@ -69,7 +71,12 @@ Domain = tuple[float, float, float, float]
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
 #: Gauss-Legendre nodes per panel.
 GL_NODES = 16
-_GL = np.polynomial.legendre.leggauss(GL_NODES)
+#: With at least this many panels, the smooth ones get GL_NODES // 2 nodes (the saving pays
+#: for the extra evaluation call): those over which every Gaussian factor changes by at most
+#: _SMOOTH_WIDTHS of its widths and an arc turns by at most _SMOOTH_ANGLE.
+_TIER_MIN_PANELS = 150
+_SMOOTH_WIDTHS = 2.0
+_SMOOTH_ANGLE = 0.125 * np.pi
 #: Break lines are ``_BREAK_STEP`` widths apart, out to ``_BREAK_SPAN`` widths from the centre.
 _BREAK_STEP = 6.0
 _BREAK_SPAN = 8.0
@@ -280,18 +287,16 @@ class PieceIntegrals(NamedTuple):
     Attributes:
         green: ``(P, 8, G)`` integrals of ``V dy`` (see :func:`green_values`) per piece.
         green_abs: ``(P, 2, G)`` integrals of ``|G0 dy|`` (the conditioning of each variant).
-        node_piece, node_q, node_fw: the accepted panels on the pieces with ``density``:
-            their piece ``(K,)``, nodes ``(K, GL_NODES, 2)`` and mixture density times the
-            quadrature weight ``(K, GL_NODES)`` (for the boundary integrals (35)-(36)).
+        nodes: per quadrature rule, the accepted panels on the pieces with ``density``:
+            ``(piece (K,), nodes (K, k, 2), mixture density times the weight (K, k))``
+            (for the boundary integrals (35)-(36)).
         panels: number of accepted panels; unconverged: panels left by the safety net's
             limits (0 in every case we have seen).
     """
 
     green: Array
     green_abs: Array
-    node_piece: IntArray
-    node_q: Array
-    node_fw: Array
+    nodes: list
     panels: int
     unconverged: int
 
@@ -386,53 +391,61 @@ def integrate_pieces(
     the final nodes of ``density_pieces``.
 
     ``plus``/``minus`` are the cells each piece adds to / subtracts from (``n_cells`` for
-    none).  Panels come from
-    :func:`_initial_panels`, ``GL_NODES`` nodes each.  Safety net: a panel is halved when
-    its integrand's two highest Legendre coefficients (per component and variant, times the
-    component's weight) exceed ``max(atol, rtol * scale, rounding)``, ``scale`` being the
-    smallest scale (sum of absolute boundary terms, over components, of the variant it
-    uses; for the density, of the density integrals) among the cells that use the value.
+    none).  Panels come from :func:`_initial_panels`, with ``GL_NODES`` nodes each -- or,
+    when there are many panels, ``GL_NODES // 2`` on those over which every Gaussian factor
+    changes by at most ``_SMOOTH_WIDTHS`` of its widths and an arc turns by at most
+    ``_SMOOTH_ANGLE``.  Safety net: a panel is halved when its integrand's two highest
+    Legendre coefficients (per component and variant, times the component's weight) exceed
+    ``max(atol, rtol * scale, rounding)``, ``scale`` being the smallest scale (sum of
+    absolute boundary terms, over components, of the variant it uses; for the density, of
+    the density integrals) among the cells that use the value.
     """
     P, G = pieces.size, comp.size
     if P == 0 or G == 0:
-        return PieceIntegrals(
-            np.zeros((P, 8, G)),
-            np.zeros((P, 2, G)),
-            np.zeros(0, np.int64),
-            np.zeros((0, GL_NODES, 2)),
-            np.zeros((0, GL_NODES)),
-            0,
-            0,
-        )
+        return PieceIntegrals(np.zeros((P, 8, G)), np.zeros((P, 2, G)), [], 0, 0)
     pid, a, b = _initial_panels(pieces, comp)
-    vals, absum, tail, nodes = _panel_values(pieces, density_pieces, comp, domain, pid, a, b)
-    starts = np.concatenate(([True], pid[1:] != pid[:-1])).nonzero()[0]
-    # Per piece (panels are sorted by piece): its absolute sums.  A cell's scale (below) is
-    # at least the scale of any one of its pieces (sum over components of the weighted
-    # smaller of the L and R absolute sums; for the density, of the density's), so panels
-    # whose tails are below rtol times their piece's scale pass whatever the cells; when all
-    # do (the usual case), the cells' scales are not needed.
+    if pid.size >= _TIER_MIN_PANELS:
+        smooth = _smooth_panels(pieces, comp, pid, a, b)
+        groups = [
+            (k, pid[sel], a[sel], b[sel])
+            for k, sel in ((GL_NODES // 2, smooth), (GL_NODES, ~smooth))
+            if sel.any()
+        ]
+    else:
+        groups = [(GL_NODES, pid, a, b)]
+    evals = [
+        (k, pg, ag, bg, *_panel_values(pieces, density_pieces, comp, domain, pg, ag, bg, k))
+        for k, pg, ag, bg in groups
+    ]
     eps64 = 64.0 * np.finfo(np.float64).eps  # rounding floor
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
-    sums = np.add.reduceat(absum, starts, axis=1)  # (3G, pieces present)
-    own_m = np.minimum(sums[:G], sums[G : 2 * G]).T @ wg
-    own_f = sums[2 * G :].T @ wg
-    counts = np.diff(np.append(starts, pid.size))
+    pid_all = np.concatenate([e[1] for e in evals])
+    absum_all = np.concatenate([e[5] for e in evals], axis=1)
+    tail_all = np.concatenate([e[6] for e in evals], axis=1)
+    # Per piece: its absolute sums.  A cell's scale (below) is at least the scale of any
+    # one of its pieces (its own absolute sum for the quantity; and the sum over components
+    # of the weighted smaller of the L and R absolute sums, or of the density's), so panels
+    # whose tails are below rtol times their piece's scale pass whatever the cells; when all
+    # do (the usual case), the cells' scales are not needed.
+    sums = np.zeros((P, 3 * G))
+    np.add.at(sums, pid_all, absum_all.T)
+    own_m = np.minimum(sums[:, :G], sums[:, G : 2 * G]) @ wg
+    own_f = sums[:, 2 * G :] @ wg
     own = np.maximum(
-        sums * wq,
-        np.concatenate((own_m, own_m, own_f)).reshape(3, 1, -1).repeat(G, 1).reshape(3 * G, -1),
+        sums.T * wq,
+        np.concatenate((own_m, own_m, own_f)).reshape(3, 1, P).repeat(G, 1).reshape(3 * G, P),
     )
-    bound = np.maximum(np.maximum(rtol * own.repeat(counts, axis=1), eps64 * absum * wq), atol)
-    if (tail * wq <= bound).all():
-        return _collect(pieces, density_pieces, G, [(pid, vals, absum, nodes)], starts, 0)
+    floor = np.maximum(eps64 * absum_all * wq, atol)
+    if (tail_all * wq <= np.maximum(rtol * own[:, pid_all], floor)).all():
+        return _collect(
+            pieces, density_pieces, G, [(e[0], e[1], e[4], e[5], e[7]) for e in evals], 0
+        )
     # Cells' scales from the first evaluation.
-    piece_abs = np.zeros((P, 3 * G))
-    piece_abs[pid[starts]] = sums.T
     inc = np.zeros((n_cells + 1, P))
     inc[plus, np.arange(P)] = 1.0
     inc[minus, np.arange(P)] = 1.0
-    cell_abs = inc @ piece_abs  # (cells + 1, 3G)
+    cell_abs = inc @ sums  # (cells + 1, 3G)
     absL, absR = cell_abs[:, :G], cell_abs[:, G : 2 * G]
     use_r = absR < absL
     mass_scale = np.minimum(absL, absR) @ wg
@@ -449,72 +462,117 @@ def integrate_pieces(
     acc = []
     unconverged = 0
     for depth in range(_MAX_DEPTH + 1):
-        done = (tail * wq <= np.maximum(piece_tol[:, pid], eps64 * absum * wq)).all(axis=0)
-        if done.all():
-            acc.append((pid, vals, absum, nodes))
+        refine = []
+        for k, pg, ag, bg, vals, absum, tail, nodes in evals:
+            done = (tail * wq <= np.maximum(piece_tol[:, pg], eps64 * absum * wq)).all(axis=0)
+            if done.all():
+                acc.append((k, pg, vals, absum, nodes))
+                continue
+            bad = ~done
+            acc.append(
+                (k, pg[done], vals[:, done], absum[:, done], (nodes[0][done], nodes[1][done]))
+            )
+            refine.append(
+                (
+                    k,
+                    pg[bad],
+                    ag[bad],
+                    bg[bad],
+                    vals[:, bad],
+                    absum[:, bad],
+                    (nodes[0][bad], nodes[1][bad]),
+                )
+            )
+        if not refine:
             break
-        if depth == _MAX_DEPTH or 2 * (~done).sum() > budget:
-            unconverged = int((~done).sum())
-            acc.append((pid, vals, absum, nodes))
+        if depth == _MAX_DEPTH or sum(2 * r[1].size for r in refine) > budget:
+            # Limits reached: keep these panels' values as they are, and say so.
+            unconverged = sum(r[1].size for r in refine)
+            acc += [(k, pg, vals, absum, nodes) for k, pg, _, _, vals, absum, nodes in refine]
             break
-        acc.append((pid[done], vals[:, done], absum[:, done], (nodes[0][done], nodes[1][done])))
-        bad = ~done
-        pid, a, b = pid[bad], a[bad], b[bad]
-        mid = 0.5 * (a + b)
-        pid = np.concatenate((pid, pid))
-        a, b = np.concatenate((a, mid)), np.concatenate((mid, b))
-        vals, absum, tail, nodes = _panel_values(pieces, density_pieces, comp, domain, pid, a, b)
-    return _collect(pieces, density_pieces, G, acc, starts, unconverged)
+        evals = []
+        for k, pg, ag, bg, *_ in refine:
+            mid = 0.5 * (ag + bg)
+            pg2 = np.concatenate((pg, pg))
+            a2, b2 = np.concatenate((ag, mid)), np.concatenate((mid, bg))
+            evals.append(
+                (
+                    k,
+                    pg2,
+                    a2,
+                    b2,
+                    *_panel_values(pieces, density_pieces, comp, domain, pg2, a2, b2, k),
+                )
+            )
+    return _collect(pieces, density_pieces, G, acc, unconverged)
+
+
+def _smooth_panels(
+    pieces: Pieces, comp: Components, pid: IntArray, a: Array, b: Array
+) -> NDArray[np.bool_]:
+    """Panels over which every break-line coordinate ``e . q`` changes by at most
+    ``_SMOOTH_WIDTHS`` of its width (the chord's change widened by the sagitta) and an arc
+    turns by at most ``_SMOOTH_ANGLE``."""
+    E, om = comp.line_e, comp.line_om
+    kap = pieces.kappa[pid]
+    ang = kap * (b - a)
+    if E.shape[0] == 0:
+        return ang <= _SMOOTH_ANGLE
+    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
+    ends = []
+    for s in (a, b):
+        ks = kap * s
+        sk, hk = np.sin(ks), 0.5 * ks
+        sh = np.sin(hk)
+        nz = ks != 0.0
+        A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
+        B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
+        ends.append(q0 + A[:, None] * t + B[:, None] * n)
+    chord = np.abs((ends[1] - ends[0]) @ E.T)  # (m, L)
+    R = np.divide(1.0, kap, out=np.zeros_like(kap), where=kap > 0)
+    sag = 2.0 * R * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2
+    change = chord + 2.0 * sag[:, None]
+    return (ang <= _SMOOTH_ANGLE) & (change <= _SMOOTH_WIDTHS * om).all(axis=1)
 
 
 def _collect(
-    pieces: Pieces,
-    density_pieces: NDArray[np.bool_],
-    G: int,
-    acc: list,
-    starts: IntArray,
-    unconverged: int,
+    pieces: Pieces, density_pieces: NDArray[np.bool_], G: int, acc: list, unconverged: int
 ) -> PieceIntegrals:
-    """Sum the accepted panels of each piece."""
+    """Sum the accepted panels of each piece; keep the density nodes per rule."""
     P = pieces.size
-    pid, vals, absum, nodes = acc[0]
-    if len(acc) > 1:
-        pid = np.concatenate([x[0] for x in acc])
-        vals = np.concatenate([x[1] for x in acc], axis=1)
-        absum = np.concatenate([x[2] for x in acc], axis=1)
-        nodes = (np.concatenate([x[3][0] for x in acc]), np.concatenate([x[3][1] for x in acc]))
-        order = np.argsort(pid, kind="stable")
-        pid, vals, absum = pid[order], vals[:, order], absum[:, order]
-        nodes = (nodes[0][order], nodes[1][order])
-        starts = np.concatenate(([True], pid[1:] != pid[:-1])).nonzero()[0]
+    pid = np.concatenate([x[1] for x in acc])
+    vals = np.concatenate([x[2] for x in acc], axis=1)
+    absum = np.concatenate([x[3] for x in acc], axis=1)
     green = np.zeros((P, 10 * G))
-    green[pid[starts]] = np.add.reduceat(
-        np.concatenate((vals, absum[: 2 * G]), axis=0), starts, axis=1
-    ).T
-    sel = density_pieces[pid]
+    np.add.at(green, pid, np.concatenate((vals, absum[: 2 * G]), axis=0).T)
+    nodes = []
+    for _, pg, _, _, (q, fw) in acc:
+        sel = density_pieces[pg]
+        if sel.any():
+            nodes.append((pg[sel], q[sel], fw[sel]))
     return PieceIntegrals(
         green=green[:, : 8 * G].reshape(P, 8, G),
         green_abs=green[:, 8 * G :].reshape(P, 2, G),
-        node_piece=pid[sel],
-        node_q=nodes[0][sel],
-        node_fw=nodes[1][sel],
+        nodes=nodes,
         panels=int(pid.size),
         unconverged=unconverged,
     )
 
 
-def _legendre_tail_weights(k: int) -> Array:
-    """Rows ``j = k-1, k-2``: ``(2j+1)/2 P_j(x_m)``, so that ``sum_m row_m w_m f_m`` is the
-    ``j``-th Legendre coefficient of the interpolant of ``f`` at the nodes ``x_m``."""
+def _rule(k: int) -> tuple[Array, Array, Array]:
+    """Gauss-Legendre nodes and weights on [-1, 1], and the rows ``j = k-1, k-2`` of
+    ``(2j+1)/2 P_j(x_m)`` (so that ``sum_m row_m w_m f_m`` is the ``j``-th Legendre
+    coefficient of the interpolant of ``f`` at the nodes)."""
+    x, w = np.polynomial.legendre.leggauss(k)
     rows = []
     for j in (k - 1, k - 2):
         c = np.zeros(j + 1)
         c[j] = 1.0
-        rows.append(0.5 * (2 * j + 1) * np.polynomial.legendre.legval(_GL[0], c))
-    return np.array(rows)
+        rows.append(0.5 * (2 * j + 1) * np.polynomial.legendre.legval(x, c))
+    return x, w, np.array(rows)
 
 
-_TAIL = _legendre_tail_weights(GL_NODES)
+_RULES = {k: _rule(k) for k in (GL_NODES, GL_NODES // 2)}
 
 
 def _panel_values(
@@ -525,14 +583,14 @@ def _panel_values(
     pid: IntArray,
     a: Array,
     b: Array,
+    k: int = GL_NODES,
 ) -> tuple[Array, Array, Array, tuple[Array, Array]]:
-    """Gauss-Legendre values of panels ``(piece, a, b)``: integrals ``(8 G, m)`` (variant,
+    """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: integrals ``(8 G, m)`` (variant,
     moment, component); absolute sums and error estimates ``(3 G, m)`` of the checked
     quantities (L and R masses and densities per component); and the nodes ``(m, k, 2)``
     with the mixture density times the weight ``(m, k)``."""
-    xg, wgl = _GL
+    xg, wgl, tail_rows = _RULES[k]
     m = pid.size
-    k = xg.size
     G = comp.size
     half = (0.5 * (b - a))[:, None]
     s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
@@ -558,7 +616,7 @@ def _panel_values(
     np.multiply(f, (half * wgl * density_pieces[pid][:, None]).ravel(), out=chk[2])
     chk = chk.reshape(3 * G, m, k)
     absum = np.abs(chk).sum(axis=2)
-    coef = np.abs(chk @ _TAIL.T)  # (3G, m, 2); includes w_m and the half length
+    coef = np.abs(chk @ tail_rows.T)  # (3G, m, 2); includes w_m and the half length
     tail = 2.0 * (coef[..., 0] + coef[..., 1])
     q = np.empty((m, k, 2))
     q[..., 0] = qx.reshape(m, k)
