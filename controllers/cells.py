@@ -783,15 +783,23 @@ def _on_boundary(
     rtol: float,
 ) -> NDArray[np.bool_]:
     """Whether points ``q`` of the curves of pairs ``(i, j)`` lie on their shared boundary:
-    both are members of ``q``'s block and no member is strictly nearer (exact by the
-    pruning lemma: the robot owning ``q`` is a member of ``q``'s block; ``i`` and ``j``
-    themselves tie with ``psi_i(q)`` up to rounding, far inside the tolerance)."""
+    both are members of ``q``'s block and no other member is strictly nearer (exact by the
+    pruning lemma: the robot owning ``q`` is a member of ``q``'s block).  ``i`` and ``j``
+    themselves are left out of the comparison: they tie on their curve only up to rounding,
+    which for a tiny cell far from the origin is far above ``rtol``."""
     psi_i = _psi(q, p[i], w[i]) * (1.0 - rtol)
+    rows = np.arange(q.shape[0])
     if blocks.nbx == 1 and blocks.nby == 1:
-        return _block_psi(blocks, None, q).min(axis=1) >= psi_i
+        psi = _block_psi(blocks, None, q)
+        psi[rows, i] = np.inf
+        psi[rows, j] = np.inf
+        return psi.min(axis=1) >= psi_i
     b = _block_of(blocks, q, d)
     ok = blocks.member[b, i] & blocks.member[b, j]
-    return ok & (_block_psi(blocks, b, q).min(axis=1) >= psi_i)
+    psi = _block_psi(blocks, b, q)
+    cand = blocks.cand[b]
+    psi[(cand == i[:, None]) | (cand == j[:, None])] = np.inf
+    return ok & (psi.min(axis=1) >= psi_i)
 
 
 def _block_psi(blocks: _Blocks, b: IntArray | None, q: Array) -> Array:

@@ -219,3 +219,25 @@ def test_broken_block_tables_fall_back(monkeypatch):
     assert geo.fell_back
     assert geo.neighbors == full.neighbors
     np.testing.assert_allclose(geo.areas, full.areas, atol=1e-12)
+
+
+@pytest.mark.parametrize("gap", [2.4e-3, 1e-5, 1e-7])
+@pytest.mark.parametrize("prune", [False, True])
+def test_tiny_disk_cell_far_from_the_origin(gap, prune):
+    """A light robot very close to a heavier one, far from the origin: its cell is a tiny
+    disk (radius ~ gap / 8).  Rounding in psi there is far above a relative 1e-12, so the
+    pair's own tie must not count as a competitor (a bug hypothesis found)."""
+    rng = np.random.default_rng(12)
+    others = rng.uniform((XMIN, YMIN), (XMAX, YMAX), (20, 2))
+    light = np.array([1.23943402, -0.40958374])
+    heavy = light + gap * np.array([0.6, 0.8])
+    p = np.vstack((others, light, heavy))
+    w = np.concatenate((rng.uniform(3, 9, 20), [0.4583, 3.8568]))
+    geo = cell_geometry(p, w, D, prune=prune)
+    assert not geo.fell_back
+    pieces = geo.cell_boundary(20)
+    assert len(pieces) == 1 and pieces[0].neighbor == 21 and pieces[0].kind == "arc"
+    assert math.isclose(pieces[0].sweep, 2 * math.pi, rel_tol=1e-12)
+    r = 0.4583 * 3.8568 * gap / (3.8568**2 - 0.4583**2)
+    assert math.isclose(pieces[0].radius, r, rel_tol=1e-8)
+    assert math.isclose(geo.areas[20], math.pi * r * r, rel_tol=1e-6)
