@@ -14,7 +14,8 @@ median over ``--repeats`` calls after a warm-up call:
   of the PyPI ``robotarium-python-simulator``, applied to ``3xN`` poses (the same robots,
   random headings) and ``2xN`` unicycle commands.
 
-Each method is timed in its own block of calls.
+Each method is timed in its own block: three warm-up calls, then at least ``--repeats``
+timed calls (more, up to 2000, while they add up to less than a second).
 Prints one JSON object ``{"results": [{"n", "gaussians", "exact_median_ms",
 "grid_median_ms", "anchor_median_ms"}, ...]}``; progress goes to stderr.
 
@@ -98,11 +99,13 @@ def bench_case(n: int, g: int, repeats: int, seed: int) -> dict:
     }
 
 
-def timed(call, repeats: int) -> list[float]:
-    """Wall times of ``repeats`` calls after one warm-up call."""
-    call()
-    out = []
-    for _ in range(repeats):
+def timed(call, repeats: int, min_seconds: float = 1.0, warmup: int = 3) -> list[float]:
+    """Wall times of at least ``repeats`` calls (and of as many more as fit in
+    ``min_seconds``, up to 2000) after ``warmup`` untimed calls."""
+    for _ in range(warmup):
+        call()
+    out: list[float] = []
+    while len(out) < repeats or (sum(out) < min_seconds and len(out) < 2000):
         t0 = time.perf_counter()
         call()
         out.append(time.perf_counter() - t0)
