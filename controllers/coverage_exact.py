@@ -1,0 +1,189 @@
+"""The exact coverage quantities for Gaussian-mixture densities (``method="exact"``).
+
+Masses (22), first moments, centroids (23) and the cost (17) are area integrals
+over the exact cells of :mod:`controllers.cells`, turned into integrals along the
+cells' boundary pieces by Green's theorem with the conditional-Gaussian
+antiderivatives of :mod:`controllers.gaussian_integrals`.  The cost uses the second
+moments: ``C_i = (|p_i|^2 m_i - 2 p_i . Q_i + int_S_i |q|^2 f) / w_i^2``, evaluated about
+each component's mean, ``int |q - p_i|^2 f = int |q - mu|^2 f + 2 (mu - p_i) . int (q - mu) f
++ |mu - p_i|^2 m``, which avoids cancellation.
+
+``dc_dp`` is (35)-(37) with the regularised centroid ``c_i = (Q_i + eps p_i)/(m_i + eps)``:
+``dc_a/dp_b = (int_{dS_a} (q - c_a) f (dq_n/dp_b)^T ds + eps delta_ab I) / (m_a + eps)``,
+the boundary integrals by Gauss-Legendre quadrature on each shared piece (the same
+adaptive panels as the area integrals).  Writing the integrand with ``q - c_a``
+(rather than ``dQ/dp - c dm/dp``) avoids cancellation when the centroid is far from
+the origin.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.cells import CellGeometry, geometry_of_valid
+from controllers.density import GaussianMixture
+from controllers.gaussian_integrals import (
+    PieceIntegrals,
+    Pieces,
+    components,
+    integrate_pieces,
+)
+
+Array = NDArray[np.float64]
+Domain = tuple[float, float, float, float]
+
+
+class ExactResult(NamedTuple):
+    masses: Array
+    first_moments: Array
+    centroids: Array
+    cost: float
+    dc_dp: Array | None
+    geometry: CellGeometry
+    panels: int
+    unconverged_panels: int
+
+
+def exact_coverage(
+    p: Array,
+    w: Array,
+    d: Domain,
+    mixture: GaussianMixture,
+    mass_floor: float,
+    jacobian: bool,
+    geometry: CellGeometry | None = None,
+) -> ExactResult:
+    """Coverage quantities on the exact cells (inputs already validated)."""
+    n = p.shape[0]
+    geo = geometry_of_valid(p, w, d) if geometry is None else geometry
+    comp = components(mixture, d)
+    # Pieces: the shared pieces, then the left and right edge pieces (the top and bottom
+    # edges carry no "G dy"); an edge piece is the line q0 + s t, t = (0, +-1).
+    na = geo.arc_s.shape[0]
+    vert = (geo.edge_side & 1).nonzero()[0]  # sides 1 (right) and 3 (left)
+    ne = vert.size
+    es, ee = geo.edge_start[vert], geo.edge_end[vert]
+    P = na + ne
+    t = np.zeros((P, 2))
+    t[:na] = geo.arc_t
+    t[na:, 1] = np.sign(ee[:, 1] - es[:, 1])
+    nrm = np.zeros((P, 2))
+    nrm[:na] = geo.arc_n
+    kappa = np.zeros(P)
+    kappa[:na] = geo.arc_kappa
+    lo = np.zeros(P)
+    lo[:na] = geo.arc_s[:, 0]
+    hi = np.empty(P)
+    hi[:na] = geo.arc_s[:, 1]
+    hi[na:] = np.abs(ee[:, 1] - es[:, 1])
+    pieces = Pieces(
+        q0=np.concatenate((geo.arc_q0, es)),
+        t=t,
+        n=nrm,
+        kappa=kappa,
+        lo=lo,
+        hi=hi,
+        start=np.concatenate((geo.arc_start, es)),
+        end=np.concatenate((geo.arc_end, ee)),
+    )
+    plus = np.concatenate((geo.arc_outer, geo.edge_owner[vert]))
+    minus = np.full(P, n)
+    minus[:na] = geo.arc_inner
+    dens = np.zeros(P, dtype=bool)
+    if jacobian:
+        dens[:na] = True
+    # Absolute accuracy floor of the quadrature: a cell's centroid moves by at most
+    # ~ (error / eps) times its distance to the robot, so 1e-12 eps is far below anything
+    # visible; every cell heavier than that gets its integrals to near machine precision.
+    atol = 1e-12 * min(mass_floor, 1e-2)
+    res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
+    G = comp.size
+    # Per cell, component and variant: the signed sums and the absolute sums of its pieces,
+    # via the signed incidence matrix (cells x pieces).
+    inc = np.zeros((n + 1, P))
+    cols = np.arange(P)
+    inc[plus, cols] = 1.0
+    inc[minus, cols] = -1.0
+    cell = (inc[:n] @ res.green.reshape(P, 8 * G)).reshape(n, 2, 4, G)
+    absm = (np.abs(inc[:n]) @ res.green_abs.reshape(P, 2 * G)).reshape(n, 2, G)
+    use_r = absm[:, 1] < absm[:, 0]  # (N, G): the better-conditioned variant
+    vals = np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)  # (4, N, G)
+    wg = comp.weight
+    m0, qx, qy, m2 = vals  # (N, G) each: mass, first moments about mu, second moment about mu
+    masses = m0 @ wg
+    mux, muy = comp.mu[:, 0], comp.mu[:, 1]
+    moments = np.empty((n, 2))
+    moments[:, 0] = (m0 * mux + qx) @ wg
+    moments[:, 1] = (m0 * muy + qy) @ wg
+    dx = mux - p[:, 0, None]  # (N, G): mu - p_i
+    dy = muy - p[:, 1, None]
+    second = m2 + 2.0 * (dx * qx + dy * qy) + (dx * dx + dy * dy) * m0
+    cost = float(((second @ wg) / (w * w)).sum())
+    denom = masses + mass_floor
+    centroids = (moments + mass_floor * p) / denom[:, None]
+    dc_dp = None
+    if jacobian:
+        dc_dp = _jacobian(p, w, geo, res, centroids, denom, mass_floor)
+    return ExactResult(
+        masses=masses,
+        first_moments=moments,
+        centroids=centroids,
+        cost=cost,
+        dc_dp=dc_dp,
+        geometry=geo,
+        panels=res.panels,
+        unconverged_panels=res.unconverged,
+    )
+
+
+def _jacobian(
+    p: Array,
+    w: Array,
+    geo: CellGeometry,
+    res: PieceIntegrals,
+    c: Array,
+    denom: Array,
+    eps: float,
+) -> Array:
+    """(35)-(37) for the regularised centroids, ``(2N, 2N)`` with block ``(i,j) = dc_i/dp_j``.
+
+    On the shared boundary of cells ``a`` and ``b`` the boundary moves along its normal at
+    ``k_a . dp_a - k_b . dp_b`` with ``k = (q - p)/(w^2 g)``, ``g = |(q-p_a)/w_a^2 -
+    (q-p_b)/w_b^2|`` (Lemma 1 with (31)); hence ``dc_a/dp_a += int (q - c_a) f k_a^T ds /
+    (m_a + eps)``, ``dc_a/dp_b -= int (q - c_a) f k_b^T ds / (m_a + eps)`` and symmetrically
+    for ``b`` -- (35) and (36); blocks of non-neighbours stay zero, (37).
+    """
+    n = p.shape[0]
+    J = np.zeros((2 * n, 2 * n))
+    iw2 = 1.0 / (w * w)
+    for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, m, 2)
+        a = geo.arc_inner[k]
+        b = geo.arc_outer[k]
+        K, m = q.shape[0], q.shape[1]
+        # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
+        ker = np.empty((K, m, 4))
+        np.multiply(q - p[a][:, None, :], iw2[a][:, None, None], out=ker[..., :2])
+        np.multiply(q - p[b][:, None, :], iw2[b][:, None, None], out=ker[..., 2:])
+        diff = ker[..., :2] - ker[..., 2:]
+        fg = fw / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # f ds / g
+        lhs = np.empty((K, m, 4))
+        np.multiply(q - c[a][:, None, :], (fg / denom[a][:, None])[..., None], out=lhs[..., :2])
+        np.multiply(q - c[b][:, None, :], (fg / denom[b][:, None])[..., None], out=lhs[..., 2:])
+        # X[:, r, c] = int lhs_r ker_c; the blocks (a,a), (a,b), (b,a), (b,b) with signs.
+        X = lhs.transpose(0, 2, 1) @ ker
+        X *= _SIGNS
+        idx = np.empty((K, 4), dtype=np.int64)
+        idx[:, :2] = 2 * a[:, None]
+        idx[:, 2:] = 2 * b[:, None]
+        idx += _OFFSETS
+        np.add.at(J.reshape(-1), (idx[:, :, None] * (2 * n) + idx[:, None, :]).ravel(), X.ravel())
+    diag = np.arange(2 * n)
+    J[diag, diag] += (eps / denom).repeat(2)
+    return J
+
+
+_SIGNS = np.array([[1.0, 1.0, -1.0, -1.0]] * 2 + [[-1.0, -1.0, 1.0, 1.0]] * 2)
+_OFFSETS = np.array([0, 1, 0, 1])

@@ -1,0 +1,624 @@
+"""Area integrals of Gaussian mixtures over cells, by Green's theorem (for (17), (22), (23)).
+
+For a region ``S`` and ``dG/dx = g``, ``int_S g dA = oint_{dS} G dy`` (counter-clockwise).
+For a bivariate normal ``N(mu, Sigma)`` the conditional law of ``x`` given ``y`` is
+normal with mean ``mu_x + m(y)``, ``m(y) = beta (y - mu_y)``, ``beta = S_xy / S_yy``, and
+standard deviation ``s = sqrt(S_xx - S_xy^2 / S_yy)``; with ``n_y`` the marginal pdf of
+``y``, ``z = (x - mu_x - m)/s`` and ``Phi``/``phi`` the standard normal cdf/pdf, the
+antiderivatives in ``x`` of ``g``, ``(x - mu_x) g`` and ``(x - mu_x)^2 g`` are (DESIGN.md)::
+
+    G0 = n_y Phi(z)
+    G1 = n_y (m Phi(z) - s phi(z))
+    G2 = n_y ((m^2 + s^2) Phi(z) - s (x_c + m) phi(z))      (x_c = x - mu_x)
+
+and the ``y``-moments follow from ``(y - mu_y) G0`` and ``(y - mu_y)^2 G0``.  Moments are
+taken about each component's mean (better conditioned) and shifted afterwards.
+
+Two variants of each antiderivative are evaluated (:func:`green_values`):
+
+* ``L``: measured from the arena's left edge, ``G(x,y) - G(xmin,y)``; the left edge
+  then contributes nothing (DESIGN.md) and the top and bottom edges never do
+  (``dy = 0``);
+* ``R``: measured from the right edge, ``G(x,y) - G(xmax,y)``; the right edge
+  contributes nothing.
+
+Both give the same integral over a closed contour, but not the same rounding: ``G_L``
+is of order ``n_y`` everywhere to the right of a component, so a cell far to the right
+of it (its mass ~ 0) would get its mass as a difference of ``O(n_y)`` boundary terms,
+an absolute error ~ ``1e-16 n_y`` rather than a relative one.  ``G_R`` is tiny there.
+The caller picks, per cell and component, the variant whose boundary terms are smaller
+in absolute value, so every cell's integrals carry a relative error (this keeps the
+regularised centroids of nearly empty cells, and their derivatives, accurate).
+
+The 1D integrals along the boundary pieces (:func:`integrate_pieces`) are by
+Gauss-Legendre quadrature on panels laid out in advance so that no factor of the
+integrand changes much on any panel:
+
+* each component's integrand is a product of Gaussian factors, each a function of one
+  linear coordinate ``e . q`` -- ``n_y`` of ``y`` (width ``sd(y)``), ``Phi(z)`` of ``x - beta
+  y`` (width ``s``), and, for components near the left/right edge, ``Phi(z0)``,
+  ``Phi(zR)`` of ``y`` (width ``s/|beta|``).  Pieces are cut at their exact crossings with the
+  lines ``e . q = c + k * step * width``, ``|k step| <= span``, so on every panel each factor
+  changes by at most ``step`` of its own widths, whatever the covariance's condition
+  number (a needle-like component with condition number 1e8 simply gets its lines close
+  together near its axis);
+* arcs are cut every ``pi/2`` of turn.  (The kernels of (35)-(36) need nothing more: on
+  an Apollonius circle ``|(q - p_a)/w_a^2 - (q - p_b)/w_b^2| = |1/w_a^2 - 1/w_b^2| R`` is
+  constant, and on a bisector too, so the kernels are linear in ``q``.)
+
+With 16 nodes per panel (8 on panels where every factor changes by at most 2 widths, when
+there are many panels) this gives ~1e-13 to 3e-11 relative accuracy, measured against a
+reference with twelve times finer break lines and 24 nodes.  A safety net halves any panel
+whose integrand's two highest Legendre coefficients are large compared with the cells it
+bounds.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import ndtr
+
+from controllers.apollonius import crossing_parameters
+from controllers.density import GaussianMixture
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Domain = tuple[float, float, float, float]
+
+_INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+#: Gauss-Legendre nodes per panel.
+GL_NODES = 16
+#: With at least this many panels, the smooth ones get GL_NODES // 2 nodes (the saving pays
+#: for the extra evaluation call): those over which every Gaussian factor changes by at most
+#: _SMOOTH_WIDTHS of its widths and an arc turns by at most _SMOOTH_ANGLE.
+_TIER_MIN_PANELS = 150
+_SMOOTH_WIDTHS = 2.0
+_SMOOTH_ANGLE = 0.125 * np.pi
+#: Break lines are ``_BREAK_STEP`` widths apart, out to ``_BREAK_SPAN`` widths from the centre.
+_BREAK_STEP = 6.0
+_BREAK_SPAN = 8.0
+#: The left/right-edge lines matter only if they pass within this many sd of the mean.
+_RELEVANT_SIGMAS = 9.0
+#: Beyond this many sd from an edge a component's edge terms are dropped (Phi(-11.5) ~ 1e-30).
+_EDGE_SKIP_SIGMAS = 11.5
+#: Largest angle (radians) a panel may subtend on a circle.
+_MAX_PANEL_ANGLE = 0.25 * np.pi
+#: Safety net: a panel is halved when its two highest Legendre coefficients exceed this
+#: fraction of the scale of the cells it bounds (catching only panels the layout left
+#: clearly unresolved), at most ``_MAX_DEPTH`` times and ``_MAX_REFINED`` panels a round.
+_CHECK_RTOL = 1e-2
+_MAX_DEPTH = 40
+_MAX_REFINED = 20000
+
+
+class Components(NamedTuple):
+    """Per-component constants of a :class:`GaussianMixture` (see the module docstring).
+
+    ``line_*`` describe the break lines ``line_e . q = line_c`` with widths ``line_om``
+    (unit normals), one row per (component, family) that can matter.
+    """
+
+    weight: Array  # (G,)
+    mu: Array  # (G,2)
+    sy: Array  # marginal sd of y
+    beta: Array  # S_xy / S_yy
+    sc: Array  # conditional sd of x given y
+    norm_y: Array  # 1 / (sqrt(2 pi) sy)
+    left: IntArray  # components whose left-edge terms are kept
+    right: IntArray  # components whose right-edge terms are kept
+    line_e: Array  # (L, 2)
+    line_c: Array  # (L,)
+    line_om: Array  # (L,)
+
+    @property
+    def size(self) -> int:
+        return int(self.weight.size)
+
+
+def components(mixture: GaussianMixture, domain: Domain) -> Components:
+    """Constants of the mixture's components with positive weight."""
+    weights = mixture.weights
+    mu = mixture.means
+    S = mixture.covariances
+    if not (weights > 0).all():
+        keep = weights > 0
+        weights, mu, S = weights[keep], mu[keep], S[keep]
+    sxx, sxy, syy = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+    # det > 0 is guaranteed by GaussianMixture; guard rounding for condition numbers ~1e16.
+    det = np.maximum(sxx * syy - sxy * sxy, 1e-300 * sxx * syy)
+    sy = np.sqrt(syy)
+    sc = np.sqrt(det / syy)
+    beta = sxy / syy
+    xmin, xmax = domain[0], domain[1]
+    sx = np.sqrt(sxx)
+    mux, muy = mu[:, 0], mu[:, 1]
+    left = (mux - xmin) <= _EDGE_SKIP_SIGMAS * sx
+    right = (xmax - mux) <= _EDGE_SKIP_SIGMAS * sx
+    # Break-line families (module docstring): y = mu_y; the conditional mean line
+    # x - beta y = mu_x - beta mu_y; for components near an edge, y = y_L and y = y_R where
+    # that line meets the edge.  Rows: unit normal (ex, ey), offset c, width om.
+    norm = np.sqrt(1.0 + beta * beta)
+    G = mu.shape[0]
+    rows = np.empty((4, 4, G))
+    rows[0, 0], rows[0, 1], rows[0, 2], rows[0, 3] = 0.0, 1.0, muy, sy
+    rows[1, 0], rows[1, 1] = 1.0 / norm, -beta / norm
+    rows[1, 2], rows[1, 3] = (mux - beta * muy) / norm, sc / norm
+    use = [np.ones(G, dtype=bool), np.ones(G, dtype=bool)]
+    nz = beta != 0.0
+    safe = np.where(nz, beta, 1.0)
+    for r, edge, flag in ((2, xmin, left), (3, xmax, right)):
+        ye = muy + (edge - mux) / safe
+        rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3] = 0.0, 1.0, ye, sc / np.abs(safe)
+        use.append(flag & nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy))
+    lines = rows.transpose(0, 2, 1)[np.array(use)]  # (L, 4)
+    return Components(
+        weight=weights,
+        mu=mu,
+        sy=sy,
+        beta=beta,
+        sc=sc,
+        norm_y=_INV_SQRT_2PI / sy,
+        left=np.flatnonzero(left),
+        right=np.flatnonzero(right),
+        line_e=lines[:, :2],
+        line_c=lines[:, 2],
+        line_om=lines[:, 3],
+    )
+
+
+def green_values(
+    x: Array, y: Array, comp: Components, domain: Domain, weight: Array | None = None
+) -> tuple[Array, Array]:
+    """Antiderivatives at points ``(x, y)`` ``(M,)`` for every component.
+
+    Returns ``V`` of shape ``(8, G, M)``: index ``4 v + j`` holds variant ``v`` (0 = L,
+    1 = R) of moment ``j``: the antiderivatives in ``x`` of ``g``, ``(x - mu_x) g``,
+    ``(y - mu_y) g`` and ``|q - mu|^2 g``, times ``weight`` ``(M,)`` if given; and the
+    component densities ``g`` ``(G, M)`` (unweighted).
+    """
+    G, M = comp.size, x.size
+    mu = comp.mu
+    yc = y - mu[:, 1, None]  # (G, M)
+    u = yc / comp.sy[:, None]
+    ny = np.exp(-0.5 * u * u)
+    ny *= comp.norm_y[:, None]
+    mc = comp.beta[:, None] * yc
+    xm = x - mu[:, 0, None]
+    xm += mc  # x_c + m
+    sc = comp.sc[:, None]
+    z = (xm - 2.0 * mc) / sc
+    phi = np.exp(-0.5 * z * z)
+    phi *= _INV_SQRT_2PI
+    # One tail evaluation t = Phi(-|z|) gives both Phi(z) and 1 - Phi(z) to full relative
+    # accuracy: Phi(z) = t where z < 0 and 1 - t elsewhere (blended arithmetically).
+    # (Adding 0 or 1 - 2t to t is exact where the result is the small tail.)
+    t = ndtr(-np.abs(z))
+    gap = 1.0 - 2.0 * t
+    neg = z < 0.0
+    cdf = t + gap * ~neg
+    ccdf = t + gap * neg
+    m2s2 = mc * mc + sc * sc
+    sphi = sc * phi
+    xs = xm * sphi
+    # L: int_{-inf}^x, R: int_x^{inf}; then minus the part beyond the arena's edge.
+    m1L = mc * cdf - sphi
+    m2L = m2s2 * cdf - xs
+    m1R = mc * ccdf + sphi
+    m2R = m2s2 * ccdf + xs
+    if comp.left.size:
+        _edge_terms(comp, comp.left, domain[0], mc, m2s2, cdf, m1L, m2L, -1.0)
+    if comp.right.size:
+        _edge_terms(comp, comp.right, domain[1], mc, m2s2, ccdf, m1R, m2R, 1.0)
+    f = ny * phi / sc
+    if weight is not None:
+        ny *= weight
+    V = np.empty((8, G, M))
+    yc2 = yc * yc
+    g0 = np.multiply(ny, cdf, out=V[0])
+    np.multiply(ny, m1L, out=V[1])
+    np.multiply(yc, g0, out=V[2])
+    np.multiply(ny, m2L, out=V[3])
+    V[3] += yc2 * g0
+    np.negative(ny, out=ny)
+    g0 = np.multiply(ny, ccdf, out=V[4])
+    np.multiply(ny, m1R, out=V[5])
+    np.multiply(yc, g0, out=V[6])
+    np.multiply(ny, m2R, out=V[7])
+    V[7] += yc2 * g0
+    return V, f
+
+
+def _edge_terms(
+    comp: Components,
+    k: IntArray,
+    edge: float,
+    mc: Array,
+    m2s2: Array,
+    d0: Array,
+    d1: Array,
+    d2: Array,
+    sign: float,
+) -> None:
+    """Subtract, in place, the conditional moments beyond ``edge`` for components ``k``
+    (rows of the ``(G, M)`` arrays): ``sign = -1`` for the left edge (the part left of it),
+    ``+1`` for the right edge (the part right of it)."""
+    if k.size == comp.size:
+        idx: slice | IntArray = slice(None)
+    elif k[-1] - k[0] + 1 == k.size:  # a contiguous run: use views, not copies
+        idx = slice(int(k[0]), int(k[-1]) + 1)
+    else:
+        idx = k
+    mck = mc[idx]
+    sck = comp.sc[idx, None]
+    e_m = (edge - comp.mu[idx, 0, None]) + mck
+    ze = (e_m - 2.0 * mck) / sck
+    sphie = np.exp(-0.5 * ze * ze)
+    sphie *= sck * _INV_SQRT_2PI
+    ce = ndtr(-sign * ze)
+    d0[idx] -= ce
+    d1[idx] -= mck * ce + sign * sphie
+    d2[idx] -= m2s2[idx] * ce + sign * e_m * sphie
+
+
+class Pieces(NamedTuple):
+    """Boundary pieces to integrate along: ``q(s) = q0 + A(s) t + B(s) n``, ``s in [lo, hi]``
+    (see :func:`controllers.apollonius.curve_offsets`)."""
+
+    q0: Array
+    t: Array
+    n: Array
+    kappa: Array
+    lo: Array
+    hi: Array
+    start: Array  # (P, 2) q(lo)
+    end: Array  # (P, 2) q(hi)
+
+    @property
+    def size(self) -> int:
+        return int(self.lo.size)
+
+
+class PieceIntegrals(NamedTuple):
+    """Result of :func:`integrate_pieces`.
+
+    Attributes:
+        green: ``(P, 8, G)`` integrals of ``V dy`` (see :func:`green_values`) per piece.
+        green_abs: ``(P, 2, G)`` integrals of ``|G0 dy|`` (the conditioning of each variant).
+        nodes: per quadrature rule, the accepted panels on the pieces with ``density``:
+            ``(piece (K,), nodes (K, k, 2), mixture density times the weight (K, k))``
+            (for the boundary integrals (35)-(36)).
+        panels: number of accepted panels; unconverged: panels left by the safety net's
+            limits (0 in every case we have seen).
+    """
+
+    green: Array
+    green_abs: Array
+    nodes: list
+    panels: int
+    unconverged: int
+
+
+def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
+    """Crossings ``(piece, s)`` of the pieces with the break lines (module docstring)."""
+    E, c0, om = comp.line_e, comp.line_c, comp.line_om
+    if E.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    # Range of e . q over each piece (conservative): the chord's end points widened by
+    # the sagitta, or the whole circle for arcs of more than half a turn.
+    l0 = pieces.start @ E.T  # (P, L)
+    l1 = pieces.end @ E.T
+    lmin, lmax = np.minimum(l0, l1), np.maximum(l0, l1)
+    kap = pieces.kappa
+    curved = kap > 0
+    R = np.divide(1.0, kap, out=np.zeros_like(kap), where=curved)[:, None]  # 0 for lines
+    ang = kap * (pieces.hi - pieces.lo)
+    sag = (2.0 * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None] * R
+    lmin -= sag
+    lmax += sag
+    big = ang > np.pi
+    if big.any():
+        lc = (pieces.q0[big] + R[big] * pieces.n[big]) @ E.T
+        lmin[big] = lc - R[big]
+        lmax[big] = lc + R[big]
+    step = _BREAK_STEP * om
+    kmax = int(_BREAK_SPAN // _BREAK_STEP)
+    klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
+    khi = np.minimum(np.floor((lmax - c0) / step), kmax)
+    # A piece over which every factor changes by less than one step needs no break.
+    count = np.where(lmax - lmin > step, np.maximum(khi - klo + 1.0, 0.0), 0.0).astype(np.int64)
+    idx = count.ravel().nonzero()[0]
+    if idx.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    cnt = count.ravel()[idx]
+    combo = idx.repeat(cnt)
+    kk = np.arange(combo.size) - (cnt.cumsum() - cnt).repeat(cnt)
+    kk = kk + klo.ravel()[idx].repeat(cnt)
+    pi_, li = np.divmod(combo, E.shape[0])
+    # e . t, e . n, e . q0 for every (piece, line) pair, then pick the combinations.
+    et = (pieces.t @ E.T).ravel()[combo]
+    en = (pieces.n @ E.T).ravel()[combo]
+    eq = (pieces.q0 @ E.T).ravel()[combo]
+    roots = crossing_parameters(
+        kap[pi_], np.zeros(pi_.size), et, en, eq - (c0[li] + kk * step[li])
+    )  # (M, 2)
+    lo, hi = pieces.lo[pi_, None], pieces.hi[pi_, None]
+    curved = kap[pi_, None] > 0
+    per = 2.0 * np.pi / np.where(curved, kap[pi_, None], 1.0)
+    s = np.where(curved, lo + np.mod(roots - lo, per), roots)
+    r, c = ((s > lo) & (s < hi)).nonzero()
+    return pi_[r], s[r, c]
+
+
+def _initial_panels(pieces: Pieces, comp: Components) -> tuple[IntArray, Array, Array]:
+    """Panels ``(piece, a, b)``: the pieces cut at the break lines and every
+    ``_MAX_PANEL_ANGLE`` of turn."""
+    P = pieces.size
+    length = pieces.hi - pieces.lo
+    nang = np.ceil(pieces.kappa * length / _MAX_PANEL_ANGLE).astype(np.int64)
+    more = (nang > 1).nonzero()[0]
+    pid = [np.arange(P), np.arange(P)]
+    s = [pieces.lo, pieces.hi]
+    if more.size:
+        cnt = nang[more] - 1
+        ap = more.repeat(cnt)
+        j = np.arange(ap.size) - (cnt.cumsum() - cnt).repeat(cnt) + 1
+        pid.append(ap)
+        s.append(pieces.lo[ap] + length[ap] * (j / nang[ap]))
+    fp, fs = _feature_breaks(pieces, comp)
+    pid = np.concatenate(pid + [fp])
+    s = np.concatenate(s + [fs])
+    order = np.lexsort((s, pid))
+    pid, s = pid[order], s[order]
+    same = (pid[1:] == pid[:-1]) & (s[1:] > s[:-1])
+    return pid[:-1][same], s[:-1][same], s[1:][same]
+
+
+def integrate_pieces(
+    pieces: Pieces,
+    plus: IntArray,
+    minus: IntArray,
+    n_cells: int,
+    density_pieces: NDArray[np.bool_],
+    comp: Components,
+    domain: Domain,
+    atol: float,
+    rtol: float = _CHECK_RTOL,
+) -> PieceIntegrals:
+    """Integrals of ``V dy`` (:func:`green_values`) along the pieces, and the density at
+    the final nodes of ``density_pieces``.
+
+    ``plus``/``minus`` are the cells each piece adds to / subtracts from (``n_cells`` for
+    none).  Panels come from :func:`_initial_panels`, with ``GL_NODES`` nodes each -- or,
+    when there are many panels, ``GL_NODES // 2`` on those over which every Gaussian factor
+    changes by at most ``_SMOOTH_WIDTHS`` of its widths and an arc turns by at most
+    ``_SMOOTH_ANGLE``.  Safety net: a panel is halved when its integrand's two highest
+    Legendre coefficients (per component and variant, times the component's weight) exceed
+    ``max(atol, rtol * scale, rounding)``, ``scale`` being the smallest scale (sum of
+    absolute boundary terms, over components, of the variant it uses; for the density, of
+    the density integrals) among the cells that use the value.
+    """
+    P, G = pieces.size, comp.size
+    if P == 0 or G == 0:
+        return PieceIntegrals(np.zeros((P, 8, G)), np.zeros((P, 2, G)), [], 0, 0)
+    pid, a, b = _initial_panels(pieces, comp)
+    if pid.size >= _TIER_MIN_PANELS:
+        smooth = _smooth_panels(pieces, comp, pid, a, b)
+        groups = [
+            (k, pid[sel], a[sel], b[sel])
+            for k, sel in ((GL_NODES // 2, smooth), (GL_NODES, ~smooth))
+            if sel.any()
+        ]
+    else:
+        groups = [(GL_NODES, pid, a, b)]
+    evals = [
+        (k, pg, ag, bg, *_panel_values(pieces, density_pieces, comp, domain, pg, ag, bg, k))
+        for k, pg, ag, bg in groups
+    ]
+    eps64 = 64.0 * np.finfo(np.float64).eps  # rounding floor
+    wg = comp.weight
+    wq = np.concatenate((wg, wg, wg))[:, None]
+    pid_all = np.concatenate([e[1] for e in evals])
+    absum_all = np.concatenate([e[5] for e in evals], axis=1)
+    tail_all = np.concatenate([e[6] for e in evals], axis=1)
+    # Per piece: its absolute sums.  A cell's scale (below) is at least the scale of any
+    # one of its pieces (its own absolute sum for the quantity; and the sum over components
+    # of the weighted smaller of the L and R absolute sums, or of the density's), so panels
+    # whose tails are below rtol times their piece's scale pass whatever the cells; when all
+    # do (the usual case), the cells' scales are not needed.
+    sums = np.zeros((P, 3 * G))
+    np.add.at(sums, pid_all, absum_all.T)
+    own_m = np.minimum(sums[:, :G], sums[:, G : 2 * G]) @ wg
+    own_f = sums[:, 2 * G :] @ wg
+    own = np.maximum(
+        sums.T * wq,
+        np.concatenate((own_m, own_m, own_f)).reshape(3, 1, P).repeat(G, 1).reshape(3 * G, P),
+    )
+    floor = np.maximum(eps64 * absum_all * wq, atol)
+    if (tail_all * wq <= np.maximum(rtol * own[:, pid_all], floor)).all():
+        return _collect(
+            pieces, density_pieces, G, [(e[0], e[1], e[4], e[5], e[7]) for e in evals], 0
+        )
+    # Cells' scales from the first evaluation.
+    inc = np.zeros((n_cells + 1, P))
+    inc[plus, np.arange(P)] = 1.0
+    inc[minus, np.arange(P)] = 1.0
+    cell_abs = inc @ sums  # (cells + 1, 3G)
+    absL, absR = cell_abs[:, :G], cell_abs[:, G : 2 * G]
+    use_r = absR < absL
+    mass_scale = np.minimum(absL, absR) @ wg
+    dens_scale = cell_abs[:, 2 * G :] @ wg
+    mass_scale[n_cells] = dens_scale[n_cells] = np.inf
+    sp, sm = mass_scale[plus, None], mass_scale[minus, None]
+    rp, rm = use_r[plus], use_r[minus]
+    piece_tol = np.empty((3, P, G))
+    np.minimum(np.where(rp, np.inf, sp), np.where(rm, np.inf, sm), out=piece_tol[0])
+    np.minimum(np.where(rp, sp, np.inf), np.where(rm, sm, np.inf), out=piece_tol[1])
+    piece_tol[2] = np.minimum(dens_scale[plus], dens_scale[minus])[:, None]
+    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(0, 2, 1).reshape(3 * G, P))
+    budget = max(_MAX_REFINED, 4 * pid.size)
+    acc = []
+    unconverged = 0
+    for depth in range(_MAX_DEPTH + 1):
+        refine = []
+        for k, pg, ag, bg, vals, absum, tail, nodes in evals:
+            done = (tail * wq <= np.maximum(piece_tol[:, pg], eps64 * absum * wq)).all(axis=0)
+            if done.all():
+                acc.append((k, pg, vals, absum, nodes))
+                continue
+            bad = ~done
+            acc.append(
+                (k, pg[done], vals[:, done], absum[:, done], (nodes[0][done], nodes[1][done]))
+            )
+            refine.append(
+                (
+                    k,
+                    pg[bad],
+                    ag[bad],
+                    bg[bad],
+                    vals[:, bad],
+                    absum[:, bad],
+                    (nodes[0][bad], nodes[1][bad]),
+                )
+            )
+        if not refine:
+            break
+        if depth == _MAX_DEPTH or sum(2 * r[1].size for r in refine) > budget:
+            # Limits reached: keep these panels' values as they are, and say so.
+            unconverged = sum(r[1].size for r in refine)
+            acc += [(k, pg, vals, absum, nodes) for k, pg, _, _, vals, absum, nodes in refine]
+            break
+        evals = []
+        for k, pg, ag, bg, *_ in refine:
+            mid = 0.5 * (ag + bg)
+            pg2 = np.concatenate((pg, pg))
+            a2, b2 = np.concatenate((ag, mid)), np.concatenate((mid, bg))
+            evals.append(
+                (
+                    k,
+                    pg2,
+                    a2,
+                    b2,
+                    *_panel_values(pieces, density_pieces, comp, domain, pg2, a2, b2, k),
+                )
+            )
+    return _collect(pieces, density_pieces, G, acc, unconverged)
+
+
+def _smooth_panels(
+    pieces: Pieces, comp: Components, pid: IntArray, a: Array, b: Array
+) -> NDArray[np.bool_]:
+    """Panels over which every break-line coordinate ``e . q`` changes by at most
+    ``_SMOOTH_WIDTHS`` of its width (the chord's change widened by the sagitta) and an arc
+    turns by at most ``_SMOOTH_ANGLE``."""
+    E, om = comp.line_e, comp.line_om
+    kap = pieces.kappa[pid]
+    ang = kap * (b - a)
+    if E.shape[0] == 0:
+        return ang <= _SMOOTH_ANGLE
+    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
+    ends = []
+    for s in (a, b):
+        ks = kap * s
+        sk, hk = np.sin(ks), 0.5 * ks
+        sh = np.sin(hk)
+        nz = ks != 0.0
+        A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
+        B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
+        ends.append(q0 + A[:, None] * t + B[:, None] * n)
+    chord = np.abs((ends[1] - ends[0]) @ E.T)  # (m, L)
+    R = np.divide(1.0, kap, out=np.zeros_like(kap), where=kap > 0)
+    sag = 2.0 * R * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2
+    change = chord + 2.0 * sag[:, None]
+    return (ang <= _SMOOTH_ANGLE) & (change <= _SMOOTH_WIDTHS * om).all(axis=1)
+
+
+def _collect(
+    pieces: Pieces, density_pieces: NDArray[np.bool_], G: int, acc: list, unconverged: int
+) -> PieceIntegrals:
+    """Sum the accepted panels of each piece; keep the density nodes per rule."""
+    P = pieces.size
+    pid = np.concatenate([x[1] for x in acc])
+    vals = np.concatenate([x[2] for x in acc], axis=1)
+    absum = np.concatenate([x[3] for x in acc], axis=1)
+    green = np.zeros((P, 10 * G))
+    np.add.at(green, pid, np.concatenate((vals, absum[: 2 * G]), axis=0).T)
+    nodes = []
+    for _, pg, _, _, (q, fw) in acc:
+        sel = density_pieces[pg]
+        if sel.any():
+            nodes.append((pg[sel], q[sel], fw[sel]))
+    return PieceIntegrals(
+        green=green[:, : 8 * G].reshape(P, 8, G),
+        green_abs=green[:, 8 * G :].reshape(P, 2, G),
+        nodes=nodes,
+        panels=int(pid.size),
+        unconverged=unconverged,
+    )
+
+
+def _rule(k: int) -> tuple[Array, Array, Array]:
+    """Gauss-Legendre nodes and weights on [-1, 1], and the rows ``j = k-1, k-2`` of
+    ``(2j+1)/2 P_j(x_m)`` (so that ``sum_m row_m w_m f_m`` is the ``j``-th Legendre
+    coefficient of the interpolant of ``f`` at the nodes)."""
+    x, w = np.polynomial.legendre.leggauss(k)
+    rows = []
+    for j in (k - 1, k - 2):
+        c = np.zeros(j + 1)
+        c[j] = 1.0
+        rows.append(0.5 * (2 * j + 1) * np.polynomial.legendre.legval(x, c))
+    return x, w, np.array(rows)
+
+
+_RULES = {k: _rule(k) for k in (GL_NODES, GL_NODES // 2)}
+
+
+def _panel_values(
+    pieces: Pieces,
+    density_pieces: NDArray[np.bool_],
+    comp: Components,
+    domain: Domain,
+    pid: IntArray,
+    a: Array,
+    b: Array,
+    k: int = GL_NODES,
+) -> tuple[Array, Array, Array, tuple[Array, Array]]:
+    """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: integrals ``(8 G, m)`` (variant,
+    moment, component); absolute sums and error estimates ``(3 G, m)`` of the checked
+    quantities (L and R masses and densities per component); and the nodes ``(m, k, 2)``
+    with the mixture density times the weight ``(m, k)``."""
+    xg, wgl, tail_rows = _RULES[k]
+    m = pid.size
+    G = comp.size
+    half = (0.5 * (b - a))[:, None]
+    s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
+    # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
+    # and the tangent's y-component cos(ks) t_y + sin(ks) n_y; one sine serves both.
+    ks = pieces.kappa[pid][:, None] * s
+    sk = np.sin(ks)
+    hk = 0.5 * ks
+    sh = np.sin(hk)
+    nz = ks != 0.0
+    A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
+    B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
+    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
+    qx = (q0[:, 0, None] + A * t[:, 0, None] + B * n[:, 0, None]).ravel()
+    qy = (q0[:, 1, None] + A * t[:, 1, None] + B * n[:, 1, None]).ravel()
+    ty = ((1.0 - 2.0 * sh * sh) * t[:, 1, None] + sk * n[:, 1, None]).ravel()  # cos = 1 - 2 sin^2
+    w = (half * wgl).ravel()
+    V, f = green_values(qx, qy, comp, domain, weight=w * ty)
+    vals = V.reshape(8 * G, m, k).sum(axis=2)
+    chk = np.empty((3, G, m * k))
+    chk[0] = V[0]
+    chk[1] = V[4]
+    np.multiply(f, (half * wgl * density_pieces[pid][:, None]).ravel(), out=chk[2])
+    chk = chk.reshape(3 * G, m, k)
+    absum = np.abs(chk).sum(axis=2)
+    coef = np.abs(chk @ tail_rows.T)  # (3G, m, 2); includes w_m and the half length
+    tail = 2.0 * (coef[..., 0] + coef[..., 1])
+    q = np.empty((m, k, 2))
+    q[..., 0] = qx.reshape(m, k)
+    q[..., 1] = qy.reshape(m, k)
+    return vals, absum, tail, (q, ((comp.weight @ f) * w).reshape(m, k))
