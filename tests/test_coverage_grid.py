@@ -170,7 +170,7 @@ def test_robots_at_the_same_point_are_rejected():
         ({"weights": [1.0, -1.0]}, "weights"),
         ({"weights": [1.0]}, "weights"),
         ({"domain": (1, 0, 0, 1)}, "domain"),
-        ({"resolution": 0.0}, "resolution"),
+        ({"resolution": 0.0, "method": "grid"}, "resolution"),
         ({"method": "voronoi"}, "method"),
     ],
 )
