@@ -20,7 +20,7 @@ Prints one JSON object ``{"results": [{"n", "gaussians", "exact_median_ms",
 "grid_median_ms", "anchor_median_ms"}, ...]}``; progress goes to stderr.
 
 Usage: ``python bench/coverage.py [--repeats 20] [--seed 0] [--sizes 5,20,50,200]
-[--gaussians 2,10]``.  (The grid at N = 200 takes over a minute per call.)
+[--gaussians 2,10]``.  (The grid at N = 200 takes several seconds per call; the whole run about ten minutes.)
 """
 
 from __future__ import annotations

@@ -251,19 +251,68 @@ def shared_boundary_samples(
     of cells ``i`` and ``j`` (no other robot strictly weighted-nearer).
     """
     n = p.shape[0]
+    screen = _OwnerRaster(p, w, domain) if n > _SCREEN_MIN_ROBOTS else None
     for i in range(n - 1):
         for j in range(i + 1, n):
             curve = pair_curve(p[i], p[j], w[i], w[j], i, j)
             for s_lo, s_hi in box_intervals(curve, domain):
                 q, ds = _midpoints(curve, s_lo, s_hi, spacing)
-                if n > 2:
-                    d2 = weighted_sq_distances(q, p, w)
-                    own = 0.5 * (d2[:, i] + d2[:, j])
-                    others = np.delete(d2, [i, j], axis=1)
-                    shared = np.all(others >= own[:, None] * (1.0 - 1e-12), axis=1)
-                else:
+                if n == 2:
                     shared = np.ones(q.shape[0], dtype=bool)
+                elif screen is None:
+                    shared = _no_nearer_robot(q, p, w, i, j, np.arange(n))
+                else:
+                    shared = screen.no_nearer_robot(q, p, w, i, j)
                 yield i, j, q, ds, shared
+
+
+_SCREEN_MIN_ROBOTS = 10
+_SCREEN_RESOLUTION = 1.0 / 128.0  # of the arena's longer side
+
+
+def _no_nearer_robot(
+    q: Array, p: Array, w: Array, i: int, j: int, others: NDArray[np.int64]
+) -> NDArray[np.bool_]:
+    """True where no robot in ``others`` (besides ``i``, ``j``) is strictly weighted-nearer than the pair."""
+    others = others[(others != i) & (others != j)]
+    d2_pair = weighted_sq_distances(q, p[[i, j]], w[[i, j]])
+    own = 0.5 * (d2_pair[:, 0] + d2_pair[:, 1])
+    d2 = weighted_sq_distances(q, p[others], w[others])
+    return np.all(d2 >= own[:, None] * (1.0 - 1e-12), axis=1)
+
+
+class _OwnerRaster:
+    """Screens samples against the owner of the raster cell they fall in before the full test.
+
+    A sample rejected by that one robot would also be rejected by the full test over
+    all robots (it is one of them), so the result is identical to testing every
+    robot; the screen only removes, cheaply, the samples that lie inside a third cell.
+    """
+
+    def __init__(self, p: Array, w: Array, domain: Domain) -> None:
+        xs, ys, _ = grid_points(
+            domain, _SCREEN_RESOLUTION * max(domain[1] - domain[0], domain[3] - domain[2])
+        )
+        X, Y = np.meshgrid(xs, ys, indexing="xy")
+        self._owner = cell_owner(np.column_stack((X.ravel(), Y.ravel())), p, w).reshape(X.shape)
+        self._origin = np.array([domain[0], domain[2]])
+        self._step = np.array(
+            [(domain[1] - domain[0]) / xs.size, (domain[3] - domain[2]) / ys.size]
+        )
+        self._all = np.arange(p.shape[0])
+
+    def no_nearer_robot(self, q: Array, p: Array, w: Array, i: int, j: int) -> NDArray[np.bool_]:
+        ny, nx = self._owner.shape
+        idx = np.floor((q - self._origin) / self._step).astype(np.int64)
+        k = self._owner[np.clip(idx[:, 1], 0, ny - 1), np.clip(idx[:, 0], 0, nx - 1)]
+        d2_pair = weighted_sq_distances(q, p[[i, j]], w[[i, j]])
+        own = 0.5 * (d2_pair[:, 0] + d2_pair[:, 1])
+        diff = q - p[k]
+        d2_k = np.einsum("ki,ki->k", diff, diff) / (w[k] ** 2)
+        shared = ~((d2_k < own * (1.0 - 1e-12)) & (k != i) & (k != j))
+        if np.any(shared):
+            shared[shared] = _no_nearer_robot(q[shared], p, w, i, j, self._all)
+        return shared
 
 
 def sampled_boundary_derivatives(

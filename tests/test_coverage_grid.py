@@ -193,3 +193,21 @@ def test_a_cell_without_mass_has_its_centroid_at_its_robot():
     assert st_.masses[1] == 0.0
     np.testing.assert_array_equal(st_.centroids[1], p[1])
     assert np.all(np.isfinite(st_.dc_dp))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(11, 40), st.integers(0, 2**32 - 1))
+def test_raster_screen_keeps_exactly_the_samples_the_full_test_keeps(n, seed):
+    """The owner-raster screen (used above 10 robots) only removes samples a third robot
+    owns, so the shared masks equal the test against every robot, sample for sample."""
+    from controllers.coverage import _no_nearer_robot, shared_boundary_samples
+
+    rng = np.random.default_rng(seed)
+    p = rng.uniform((-1.6, -1.0), (1.6, 1.0), (n, 2))
+    w = rng.uniform(0.5, 2.0, n)
+    kept = 0
+    for i, j, q, _, shared in shared_boundary_samples(p, w, DOMAIN, 0.01):
+        full = _no_nearer_robot(q, p, w, i, j, np.arange(n))
+        np.testing.assert_array_equal(shared, full)
+        kept += int(full.sum())
+    assert kept > 0
