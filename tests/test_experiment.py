@@ -1,6 +1,7 @@
 """`hetcov run`: outputs, partial runs, the command line."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -100,11 +101,13 @@ def test_cli_run_and_bad_scenario(tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_paper_scenario_acceptance(tmp_path, seed):
-    """Issue 2's acceptance lines on `hetcov run --steps 1000` for this seed."""
-    m = run_experiment(
-        load_scenario("paper"), tmp_path, steps=1000, seed=seed, progress=False
-    ).metrics
+def test_paper_scenario_acceptance_on_the_grid_method(tmp_path, seed):
+    """Issue 2's acceptance lines on `hetcov run --steps 1000` for this seed, with the
+    reference (1 cm grid) coverage method; tests/test_paper_scenario_exact.py runs the
+    shipped (exact) method."""
+    scenario = load_scenario("paper")
+    scenario = replace(scenario, controller=replace(scenario.controller, coverage_method="grid"))
+    m = run_experiment(scenario, tmp_path, steps=1000, seed=seed, progress=False).metrics
     assert m["completed"]
     assert (
         m["collisions"] == 0
