@@ -236,7 +236,7 @@ def curve_offsets(kappa: Array, s: Array) -> tuple[Array, Array]:
     return A, B
 
 
-def crossing_parameters(kappa: Array, A2: Array, Ba: Array, Bb: Array, C: Array) -> Array:
+def crossing_parameters(kappa: Array, A2: Array | float, Ba: Array, Bb: Array, C: Array) -> Array:
     """Arc-length parameters where a curve meets the zero set of ``F(u) = A2 |u|^2 + Ba a + Bb b + C``.
 
     ``u = q - q0 = a t + b n`` is the offset in the curve's frame.  On the curve,

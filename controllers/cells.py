@@ -753,8 +753,7 @@ def _pair_pieces(
         hi[full, -1] = 0.5 * period[full]
     ok = np.arange(ncut)[None, :] + 1 < nfin[:, None]
     ok[:, -1] = curved
-    with np.errstate(invalid="ignore"):
-        ok &= hi > lo
+    ok &= hi > lo  # (comparisons with NaN raise no floating-point warning)
     rows, cols_ = ok.nonzero()
     ilo, ihi = lo[rows, cols_], hi[rows, cols_]
     qm = _points(q0[rows], tan[rows], nrm[rows], kappa[rows], 0.5 * (ilo + ihi))

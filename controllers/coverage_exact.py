@@ -67,28 +67,23 @@ def exact_coverage(
     ne = vert.size
     es, ee = geo.edge_start[vert], geo.edge_end[vert]
     P = na + ne
-    t = np.zeros((P, 2))
-    t[:na] = geo.arc_t
-    t[na:, 1] = np.sign(ee[:, 1] - es[:, 1])
-    nrm = np.zeros((P, 2))
-    nrm[:na] = geo.arc_n
-    kappa = np.zeros(P)
-    kappa[:na] = geo.arc_kappa
-    lo = np.zeros(P)
-    lo[:na] = geo.arc_s[:, 0]
-    hi = np.empty(P)
-    hi[:na] = geo.arc_s[:, 1]
-    hi[na:] = np.abs(ee[:, 1] - es[:, 1])
-    pieces = Pieces(
-        q0=np.concatenate((geo.arc_q0, es)),
-        t=t,
-        n=nrm,
-        kappa=kappa,
-        lo=lo,
-        hi=hi,
-        start=np.concatenate((geo.arc_start, es)),
-        end=np.concatenate((geo.arc_end, ee)),
-    )
+    frame = np.zeros((P, 7))  # q0, t, n, kappa (Pieces)
+    frame[:na, 0:2] = geo.arc_q0
+    frame[:na, 2:4] = geo.arc_t
+    frame[:na, 4:6] = geo.arc_n
+    frame[:na, 6] = geo.arc_kappa
+    frame[na:, 0:2] = es
+    dy = ee[:, 1] - es[:, 1]
+    frame[na:, 3] = np.sign(dy)
+    lohi = np.zeros((P, 2))
+    lohi[:na] = geo.arc_s
+    lohi[na:, 1] = np.abs(dy)
+    ends = np.empty((2, P, 2))
+    ends[0, :na] = geo.arc_start
+    ends[0, na:] = es
+    ends[1, :na] = geo.arc_end
+    ends[1, na:] = ee
+    pieces = Pieces(frame=frame, lo=lohi[:, 0], hi=lohi[:, 1], ends=ends)
     plus = np.concatenate((geo.arc_outer, geo.edge_owner[vert]))
     minus = np.full(P, n)
     minus[:na] = geo.arc_inner
@@ -157,32 +152,42 @@ def _jacobian(
     for ``b`` -- (35) and (36); blocks of non-neighbours stay zero, (37).
     """
     n = p.shape[0]
-    J = np.zeros((2 * n, 2 * n))
     iw2 = 1.0 / (w * w)
+    # Robots' positions and centroids side by side: pc[0] = p, pc[1] = c.
+    pc = np.empty((2, n, 2))
+    pc[0] = p
+    pc[1] = c
+    ab_all = np.empty((geo.arc_inner.size, 2), dtype=np.int64)
+    ab_all[:, 0] = geo.arc_inner
+    ab_all[:, 1] = geo.arc_outer
+    flat, vals = [], []
     for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, m, 2)
-        a = geo.arc_inner[k]
-        b = geo.arc_outer[k]
+        ab = ab_all[k]  # (K, 2): robots a, b of each panel
         K, m = q.shape[0], q.shape[1]
+        # Y[0] = [q - p_a, q - p_b], Y[1] = [q - c_a, q - c_b], each (K, m, 2, 2).
+        Y = q[None, :, :, None, :] - pc[:, ab][:, :, None]
         # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
-        ker = np.empty((K, m, 4))
-        np.multiply(q - p[a][:, None, :], iw2[a][:, None, None], out=ker[..., :2])
-        np.multiply(q - p[b][:, None, :], iw2[b][:, None, None], out=ker[..., 2:])
-        diff = ker[..., :2] - ker[..., 2:]
+        ker = Y[0] * iw2[ab][:, None, :, None]
+        diff = ker[:, :, 0] - ker[:, :, 1]
         fg = fw / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # f ds / g
-        lhs = np.empty((K, m, 4))
-        np.multiply(q - c[a][:, None, :], (fg / denom[a][:, None])[..., None], out=lhs[..., :2])
-        np.multiply(q - c[b][:, None, :], (fg / denom[b][:, None])[..., None], out=lhs[..., 2:])
+        lhs = Y[1] * (fg[:, :, None] / denom[ab][:, None, :])[..., None]
         # X[:, r, c] = int lhs_r ker_c; the blocks (a,a), (a,b), (b,a), (b,b) with signs.
-        X = lhs.transpose(0, 2, 1) @ ker
+        X = lhs.reshape(K, m, 4).transpose(0, 2, 1) @ ker.reshape(K, m, 4)
         X *= _SIGNS
-        idx = np.empty((K, 4), dtype=np.int64)
-        idx[:, :2] = 2 * a[:, None]
-        idx[:, 2:] = 2 * b[:, None]
+        idx = ab.repeat(2, axis=1)
+        idx *= 2
         idx += _OFFSETS
-        np.add.at(J.reshape(-1), (idx[:, :, None] * (2 * n) + idx[:, None, :]).ravel(), X.ravel())
-    diag = np.arange(2 * n)
-    J[diag, diag] += (eps / denom).repeat(2)
-    return J
+        flat.append((idx[:, :, None] * (2 * n) + idx[:, None, :]).ravel())
+        vals.append(X.ravel())
+    # Summed in panel order (as np.add.at would), over all rules at once.
+    if len(flat) == 1:
+        J = np.bincount(flat[0], weights=vals[0], minlength=4 * n * n)
+    elif flat:
+        J = np.bincount(np.concatenate(flat), weights=np.concatenate(vals), minlength=4 * n * n)
+    else:
+        J = np.zeros(4 * n * n)
+    J[:: 2 * n + 1] += (eps / denom).repeat(2)
+    return J.reshape(2 * n, 2 * n)
 
 
 _SIGNS = np.array([[1.0, 1.0, -1.0, -1.0]] * 2 + [[-1.0, -1.0, 1.0, 1.0]] * 2)

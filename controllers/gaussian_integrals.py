@@ -146,14 +146,16 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
     rows[0, 0], rows[0, 1], rows[0, 2], rows[0, 3] = 0.0, 1.0, muy, sy
     rows[1, 0], rows[1, 1] = 1.0 / norm, -beta / norm
     rows[1, 2], rows[1, 3] = (mux - beta * muy) / norm, sc / norm
-    use = [np.ones(G, dtype=bool), np.ones(G, dtype=bool)]
     nz = beta != 0.0
     safe = np.where(nz, beta, 1.0)
-    for r, edge, flag in ((2, xmin, left), (3, xmax, right)):
-        ye = muy + (edge - mux) / safe
-        rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3] = 0.0, 1.0, ye, sc / np.abs(safe)
-        use.append(flag & nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy))
-    lines = rows.transpose(0, 2, 1)[np.array(use)]  # (L, 4)
+    # Rows 2 and 3 (the left and right edges) at once.
+    ye = muy + (np.array(((xmin,), (xmax,))) - mux) / safe  # (2, G)
+    rows[2:, 0], rows[2:, 1], rows[2:, 2], rows[2:, 3] = 0.0, 1.0, ye, sc / np.abs(safe)
+    use = np.empty((4, G), dtype=bool)
+    use[:2] = True
+    use[2], use[3] = left, right
+    use[2:] &= nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy)
+    lines = rows.transpose(0, 2, 1)[use]  # (L, 4)
     return Components(
         weight=weights,
         mu=mu,
@@ -161,8 +163,8 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
         beta=beta,
         sc=sc,
         norm_y=_INV_SQRT_2PI / sy,
-        left=np.flatnonzero(left),
-        right=np.flatnonzero(right),
+        left=left.nonzero()[0],
+        right=right.nonzero()[0],
         line_e=lines[:, :2],
         line_c=lines[:, 2],
         line_om=lines[:, 3],
@@ -265,20 +267,44 @@ def _edge_terms(
 
 class Pieces(NamedTuple):
     """Boundary pieces to integrate along: ``q(s) = q0 + A(s) t + B(s) n``, ``s in [lo, hi]``
-    (see :func:`controllers.apollonius.curve_offsets`)."""
+    (see :func:`controllers.apollonius.curve_offsets`).
 
-    q0: Array
-    t: Array
-    n: Array
-    kappa: Array
+    The frames are packed into one array (one gather per set of panels): ``frame[:, 0:2]``
+    is ``q0``, ``frame[:, 2:4]`` is ``t``, ``frame[:, 4:6]`` is ``n`` and ``frame[:, 6]`` is
+    the curvature; ``ends[0]`` and ``ends[1]`` are the points ``q(lo)`` and ``q(hi)``."""
+
+    frame: Array  # (P, 7)
     lo: Array
     hi: Array
-    start: Array  # (P, 2) q(lo)
-    end: Array  # (P, 2) q(hi)
+    ends: Array  # (2, P, 2)
 
     @property
     def size(self) -> int:
         return int(self.lo.size)
+
+    @property
+    def q0(self) -> Array:
+        return self.frame[:, 0:2]
+
+    @property
+    def t(self) -> Array:
+        return self.frame[:, 2:4]
+
+    @property
+    def n(self) -> Array:
+        return self.frame[:, 4:6]
+
+    @property
+    def kappa(self) -> Array:
+        return self.frame[:, 6]
+
+    @property
+    def start(self) -> Array:
+        return self.ends[0]
+
+    @property
+    def end(self) -> Array:
+        return self.ends[1]
 
 
 class PieceIntegrals(NamedTuple):
@@ -308,45 +334,44 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     # Range of e . q over each piece (conservative): the chord's end points widened by
     # the sagitta, or the whole circle for arcs of more than half a turn.
-    l0 = pieces.start @ E.T  # (P, L)
-    l1 = pieces.end @ E.T
-    lmin, lmax = np.minimum(l0, l1), np.maximum(l0, l1)
+    P, L = pieces.size, E.shape[0]
+    l01 = pieces.ends @ E.T  # (2, P, L)
+    lmin, lmax = np.minimum(l01[0], l01[1]), np.maximum(l01[0], l01[1])
     kap = pieces.kappa
     curved = kap > 0
-    R = np.divide(1.0, kap, out=np.zeros_like(kap), where=curved)[:, None]  # 0 for lines
+    R = np.divide(1.0, kap, out=np.zeros(P), where=curved)[:, None]  # 0 for lines
     ang = kap * (pieces.hi - pieces.lo)
     sag = (2.0 * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None] * R
     lmin -= sag
     lmax += sag
     big = ang > np.pi
     if big.any():
-        lc = (pieces.q0[big] + R[big] * pieces.n[big]) @ E.T
-        lmin[big] = lc - R[big]
-        lmax[big] = lc + R[big]
+        Rb = R[big]
+        lc = (pieces.q0[big] + Rb * pieces.n[big]) @ E.T
+        lmin[big] = lc - Rb
+        lmax[big] = lc + Rb
     step = _BREAK_STEP * om
     kmax = int(_BREAK_SPAN // _BREAK_STEP)
     klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
     khi = np.minimum(np.floor((lmax - c0) / step), kmax)
     # A piece over which every factor changes by less than one step needs no break.
     count = np.where(lmax - lmin > step, np.maximum(khi - klo + 1.0, 0.0), 0.0).astype(np.int64)
-    idx = count.ravel().nonzero()[0]
+    count = count.ravel()
+    idx = count.nonzero()[0]
     if idx.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
-    cnt = count.ravel()[idx]
+    cnt = count[idx]
     combo = idx.repeat(cnt)
     kk = np.arange(combo.size) - (cnt.cumsum() - cnt).repeat(cnt)
     kk = kk + klo.ravel()[idx].repeat(cnt)
-    pi_, li = np.divmod(combo, E.shape[0])
-    # e . t, e . n, e . q0 for every (piece, line) pair, then pick the combinations.
-    et = (pieces.t @ E.T).ravel()[combo]
-    en = (pieces.n @ E.T).ravel()[combo]
-    eq = (pieces.q0 @ E.T).ravel()[combo]
-    roots = crossing_parameters(
-        kap[pi_], np.zeros(pi_.size), et, en, eq - (c0[li] + kk * step[li])
-    )  # (M, 2)
+    pi_, li = np.divmod(combo, L)
+    # e . q0, e . t, e . n for every (piece, line) pair, then pick the combinations.
+    eq, et, en = (pieces.frame[:, :6].reshape(P, 3, 2) @ E.T)[pi_, :, li].T
+    kp = kap[pi_]
+    roots = crossing_parameters(kp, 0.0, et, en, eq - (c0[li] + kk * step[li]))  # (M, 2)
     lo, hi = pieces.lo[pi_, None], pieces.hi[pi_, None]
-    curved = kap[pi_, None] > 0
-    per = 2.0 * np.pi / np.where(curved, kap[pi_, None], 1.0)
+    curved = kp[:, None] > 0
+    per = 2.0 * np.pi / np.where(curved, kp[:, None], 1.0)
     s = np.where(curved, lo + np.mod(roots - lo, per), roots)
     r, c = ((s > lo) & (s < hi)).nonzero()
     return pi_[r], s[r, c]
@@ -596,29 +621,28 @@ def _panel_values(
     s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
     # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
     # and the tangent's y-component cos(ks) t_y + sin(ks) n_y; one sine serves both.
-    ks = pieces.kappa[pid][:, None] * s
+    fr = pieces.frame[pid]  # (m, 7)
+    ks = fr[:, 6, None] * s
     sk = np.sin(ks)
     hk = 0.5 * ks
     sh = np.sin(hk)
     nz = ks != 0.0
-    A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
-    B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
-    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
-    qx = (q0[:, 0, None] + A * t[:, 0, None] + B * n[:, 0, None]).ravel()
-    qy = (q0[:, 1, None] + A * t[:, 1, None] + B * n[:, 1, None]).ravel()
-    ty = ((1.0 - 2.0 * sh * sh) * t[:, 1, None] + sk * n[:, 1, None]).ravel()  # cos = 1 - 2 sin^2
-    w = (half * wgl).ravel()
+    one = np.ones((2, m, k))
+    A = s * np.divide(sk, ks, out=one[0], where=nz)
+    B = s * sh * np.divide(sh, hk, out=one[1], where=nz)
+    q = fr[:, None, 0:2] + A[..., None] * fr[:, None, 2:4] + B[..., None] * fr[:, None, 4:6]
+    qx, qy = q[..., 0].reshape(-1), q[..., 1].reshape(-1)  # views
+    ty = ((1.0 - 2.0 * sh * sh) * fr[:, 3, None] + sk * fr[:, 5, None]).ravel()  # cos = 1 - 2 sin^2
+    w2 = half * wgl  # (m, k)
+    w = w2.ravel()
     V, f = green_values(qx, qy, comp, domain, weight=w * ty)
     vals = V.reshape(8 * G, m, k).sum(axis=2)
     chk = np.empty((3, G, m * k))
     chk[0] = V[0]
     chk[1] = V[4]
-    np.multiply(f, (half * wgl * density_pieces[pid][:, None]).ravel(), out=chk[2])
+    np.multiply(f, (w2 * density_pieces[pid][:, None]).ravel(), out=chk[2])
     chk = chk.reshape(3 * G, m, k)
     absum = np.abs(chk).sum(axis=2)
     coef = np.abs(chk @ tail_rows.T)  # (3G, m, 2); includes w_m and the half length
     tail = 2.0 * (coef[..., 0] + coef[..., 1])
-    q = np.empty((m, k, 2))
-    q[..., 0] = qx.reshape(m, k)
-    q[..., 1] = qy.reshape(m, k)
     return vals, absum, tail, (q, ((comp.weight @ f) * w).reshape(m, k))
