@@ -206,6 +206,16 @@ def pair_curve_arrays(
     conventions (``inner`` is the lighter robot, ``first`` on a tie).  The caller
     guarantees distinct positions.
     """
+    inner, outer, frame = pair_frames(p, w, first, second)
+    return inner, outer, frame[:, 0:2], frame[:, 4:6], frame[:, 2:4], frame[:, 6]
+
+
+def pair_frames(
+    p: Array, w: Array, first: NDArray[np.int64], second: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
+    """:func:`pair_curve_arrays` with the curves packed into one array: ``inner, outer,
+    frame (P, 7)`` with ``frame[:, 0:2] = q0``, ``frame[:, 2:4] = t``, ``frame[:, 4:6] = n``
+    and ``frame[:, 6] = kappa``."""
     swap = w[second] < w[first]
     inner = np.where(swap, second, first)
     outer = np.where(swap, first, second)
@@ -213,13 +223,15 @@ def pair_curve_arrays(
     w_in, w_out = w[inner], w[outer]
     d = p_in - p_out
     dist = np.hypot(d[:, 0], d[:, 1])
-    n = d / dist[:, None]
-    t = np.empty_like(n)
-    t[:, 0] = -n[:, 1]
-    t[:, 1] = n[:, 0]
-    q0 = (w_out[:, None] * p_in + w_in[:, None] * p_out) / (w_in + w_out)[:, None]
-    kappa = (w_out - w_in) * (w_out + w_in) / (w_in * w_out * dist)
-    return inner, outer, q0, n, t, kappa
+    frame = np.empty((inner.size, 7))
+    n = np.divide(d, dist[:, None], out=frame[:, 4:6])
+    frame[:, 2] = -n[:, 1]
+    frame[:, 3] = n[:, 0]
+    np.divide(
+        w_out[:, None] * p_in + w_in[:, None] * p_out, (w_in + w_out)[:, None], out=frame[:, 0:2]
+    )
+    frame[:, 6] = (w_out - w_in) * (w_out + w_in) / (w_in * w_out * dist)
+    return inner, outer, frame
 
 
 def curve_offsets(kappa: Array, s: Array) -> tuple[Array, Array]:

@@ -94,7 +94,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.apollonius import crossing_parameters, curve_offsets, pair_curve_arrays
+from controllers.apollonius import crossing_parameters, curve_offsets, pair_frames
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -627,14 +627,12 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         blocks = _one_block(n, d, p, w)
         I, J, klist = _pairs_all(n)
     npairs = I.size
-    inner, outer, q0, nrm, tan, kappa = pair_curve_arrays(p, w, I, J)
+    inner, outer, frame = pair_frames(p, w, I, J)
     # The per-pair work is independent; chunk it so that the all-pairs fallback for many
     # robots stays within memory.
     step = max(1, _CHUNK // (2 * (4 + klist.shape[1])))
     parts = [
-        _pair_pieces(
-            p, w, d, blocks, klist, inner, outer, q0, nrm, tan, kappa, lo, min(lo + step, npairs)
-        )
+        _pair_pieces(p, w, d, blocks, klist, inner, outer, frame, lo, min(lo + step, npairs))
         for lo in range(0, max(npairs, 1), step)
     ]
     if len(parts) == 1:
@@ -643,15 +641,13 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         rows = np.concatenate([x[0] for x in parts])
         ilo = np.concatenate([x[1] for x in parts])
         ihi = np.concatenate([x[2] for x in parts])
-    arc_q0, arc_t, arc_n, arc_k = q0[rows], tan[rows], nrm[rows], kappa[rows]
-    ends = _points(
-        np.concatenate((arc_q0, arc_q0)),
-        np.concatenate((arc_t, arc_t)),
-        np.concatenate((arc_n, arc_n)),
-        np.concatenate((arc_k, arc_k)),
-        np.concatenate((ilo, ihi)),
-    )
-    edge_owner, edge_side, edge_start, edge_end = _edge_pieces(p, w, d, blocks, ends)
+    afr = frame[rows]  # the shared pieces' curves (packed as in pair_frames)
+    arc_q0, arc_t, arc_n, arc_k = afr[:, 0:2], afr[:, 2:4], afr[:, 4:6], afr[:, 6]
+    arc_s = _columns(ilo, ihi)
+    # End points (2, A, 2): at s0, then at s1.
+    A_, B_ = curve_offsets(arc_k, arc_s.T)
+    ends = arc_q0 + A_[..., None] * arc_t + B_[..., None] * arc_n
+    edge_owner, edge_side, edge_start, edge_end = _edge_pieces(p, w, d, blocks, ends.reshape(-1, 2))
     a_in, a_out = inner[rows], outer[rows]
     nb_pairs = frozenset(
         zip(np.minimum(a_in, a_out).tolist(), np.maximum(a_in, a_out).tolist(), strict=True)
@@ -666,9 +662,9 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         arc_t=arc_t,
         arc_n=arc_n,
         arc_kappa=arc_k,
-        arc_s=_columns(ilo, ihi),
-        arc_start=ends[: rows.size],
-        arc_end=ends[rows.size :],
+        arc_s=arc_s,
+        arc_start=ends[0],
+        arc_end=ends[1],
         edge_owner=edge_owner,
         edge_side=edge_side,
         edge_start=edge_start,
@@ -688,34 +684,34 @@ def _pair_pieces(
     klist_all: IntArray,
     inner_all: IntArray,
     outer_all: IntArray,
-    q0_all: Array,
-    nrm_all: Array,
-    tan_all: Array,
-    kappa_all: Array,
+    frame_all: Array,
     first: int,
     stop: int,
 ) -> tuple[IntArray, Array, Array]:
-    """Shared pieces of the pair curves ``first:stop``: (pair index, s0, s1)."""
+    """Shared pieces of the pair curves ``first:stop`` (frames packed as in
+    :func:`controllers.apollonius.pair_frames`): (pair index, s0, s1)."""
     xmin, xmax, ymin, ymax = d
     sl = slice(first, stop)
-    klist, inner, outer = klist_all[sl], inner_all[sl], outer_all[sl]
-    q0, nrm, tan, kappa = q0_all[sl], nrm_all[sl], tan_all[sl], kappa_all[sl]
+    klist, inner, outer, frame = klist_all[sl], inner_all[sl], outer_all[sl], frame_all[sl]
+    q0, tan, nrm, kappa = frame[:, 0:2], frame[:, 2:4], frame[:, 4:6], frame[:, 6]
     npairs = stop - first
     # Constraint functions in each curve's frame, F(u) = A2 |u|^2 + Ba a + Bb b + C:
     # the edge lines x = xmin, x = xmax, y = ymin, y = ymax, then the ties psi_in = psi_k.
     kk = klist.shape[1]
-    cols = [0, 0, 1, 1]
     A2 = np.zeros((npairs, 4 + kk))
     Ba = np.empty((npairs, 4 + kk))
     Bb = np.empty((npairs, 4 + kk))
     C = np.empty((npairs, 4 + kk))
-    Ba[:, :4] = tan[:, cols]
-    Bb[:, :4] = nrm[:, cols]
-    C[:, :4] = q0[:, cols] - np.array([xmin, xmax, ymin, ymax])
+    Ba[:, :4] = tan.repeat(2, axis=1)  # columns x, x, y, y
+    Bb[:, :4] = nrm.repeat(2, axis=1)
+    C[:, :4] = q0.repeat(2, axis=1) - np.array(d)
     if kk:
         padded = klist.min() < 0
-        valid_k = klist >= 0
-        ks = np.where(valid_k, klist, 0) if padded else klist
+        if padded:
+            valid_k = klist >= 0
+            ks = np.where(valid_k, klist, 0)
+        else:
+            ks = klist
         w_in = w[inner][:, None]
         w_k = w[ks]
         pin = p[inner]
@@ -756,7 +752,9 @@ def _pair_pieces(
     ok &= hi > lo  # (comparisons with NaN raise no floating-point warning)
     rows, cols_ = ok.nonzero()
     ilo, ihi = lo[rows, cols_], hi[rows, cols_]
-    qm = _points(q0[rows], tan[rows], nrm[rows], kappa[rows], 0.5 * (ilo + ihi))
+    fr = frame[rows]
+    A_, B_ = curve_offsets(fr[:, 6], 0.5 * (ilo + ihi))
+    qm = fr[:, 0:2] + A_[:, None] * fr[:, 2:4] + B_[:, None] * fr[:, 4:6]
     margin = 1e-12 * max(xmax - xmin, ymax - ymin)
     inbox = (
         (qm[:, 0] > xmin + margin)
@@ -819,20 +817,20 @@ def _merge_runs(
     """Merge kept intervals of one curve that touch (including across a circle's wrap-around)."""
     if rows.size == 0:
         return rows, lo, hi
-    cont = np.zeros(rows.size, dtype=bool)
-    cont[1:] = (rows[1:] == rows[:-1]) & (lo[1:] == hi[:-1])
-    start = ~cont
+    # brk[i]: a run starts at interval i (brk[size]: the end sentinel).
+    brk = np.ones(rows.size + 1, dtype=bool)
+    brk[1:-1] = (rows[1:] != rows[:-1]) | (lo[1:] != hi[:-1])
+    start, end = brk[:-1], brk[1:]
     if start.all() and not (cols == ncut - 1).any():
         return rows, lo, hi
-    end = np.append(start[1:], True)
     r_rows, r_lo, r_hi = rows[start], lo[start], hi[end]
     r_wrap = cols[end] == ncut - 1
     # A circle whose last run ends with the wrap interval and whose first run starts at
     # the first cut: join them into one run.
-    newrow = np.ones(r_rows.size, dtype=bool)
-    newrow[1:] = r_rows[1:] != r_rows[:-1]
-    fr = newrow.nonzero()[0]
-    lr = np.append(fr[1:] - 1, r_rows.size - 1)
+    newrow = np.ones(r_rows.size + 1, dtype=bool)
+    newrow[1:-1] = r_rows[1:] != r_rows[:-1]
+    fr = newrow[:-1].nonzero()[0]  # first and last run of each curve
+    lr = newrow[1:].nonzero()[0]
     join = (fr != lr) & r_wrap[lr] & (r_lo[fr] == first_cut[r_rows[fr]])
     if join.any():
         f, l = fr[join], lr[join]
@@ -879,10 +877,10 @@ def _edge_pieces(
     start = corners[e] + u0[:, None] * dirs
     end = corners[e] + u1[:, None] * dirs
     owner = _owner(0.5 * (start + end), p, w, blocks, d)
-    cont = np.zeros(e.size, dtype=bool)
-    cont[1:] = (e[1:] == e[:-1]) & (owner[1:] == owner[:-1])
-    first = ~cont
-    last = np.append(first[1:], True)
+    # brk[i]: segment i starts a run of one owner on one edge (brk[size]: the sentinel).
+    brk = np.ones(e.size + 1, dtype=bool)
+    brk[1:-1] = (e[1:] != e[:-1]) | (owner[1:] != owner[:-1])
+    first, last = brk[:-1], brk[1:]
     return owner[first], e[first], start[first], end[last]
 
 
