@@ -164,15 +164,16 @@ def _jacobian(
     for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, m, 2)
         ab = ab_all[k]  # (K, 2): robots a, b of each panel
         K, m = q.shape[0], q.shape[1]
-        # Y[0] = [q - p_a, q - p_b], Y[1] = [q - c_a, q - c_b], each (K, m, 2, 2).
-        Y = q[None, :, :, None, :] - pc[:, ab][:, :, None]
+        # With the nodes along the last axis: Y[0] = [q - p_a, q - p_b] and Y[1] = [q - c_a,
+        # q - c_b], each (K, 2, 2, m) (panel, robot a/b, coordinate, node).
+        Y = q.transpose(0, 2, 1)[None, :, None] - pc.take(ab, axis=1)[..., None]
         # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
-        ker = Y[0] * iw2[ab][:, None, :, None]
-        diff = ker[:, :, 0] - ker[:, :, 1]
-        fg = fw / np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # f ds / g
-        lhs = Y[1] * (fg[:, :, None] / denom[ab][:, None, :])[..., None]
+        ker = Y[0] * iw2[ab][:, :, None, None]
+        diff = ker[:, 0] - ker[:, 1]
+        fg = fw / np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2)  # f ds / g
+        lhs = Y[1] * (fg[:, None, :] / denom[ab][:, :, None])[:, :, None, :]
         # X[:, r, c] = int lhs_r ker_c; the blocks (a,a), (a,b), (b,a), (b,b) with signs.
-        X = lhs.reshape(K, m, 4).transpose(0, 2, 1) @ ker.reshape(K, m, 4)
+        X = lhs.reshape(K, 4, m) @ ker.reshape(K, 4, m).transpose(0, 2, 1)
         X *= _SIGNS
         idx = ab.repeat(2, axis=1)
         idx *= 2

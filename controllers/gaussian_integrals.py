@@ -445,31 +445,37 @@ def integrate_pieces(
     eps64 = 64.0 * np.finfo(np.float64).eps  # rounding floor
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
-    pid_all = np.concatenate([e[1] for e in evals])
-    absum_all = np.concatenate([e[5] for e in evals], axis=1)
-    tail_all = np.concatenate([e[6] for e in evals], axis=1)
+    if len(evals) == 1:
+        pid_all, absum_all, tail_all = evals[0][1], evals[0][5], evals[0][6]
+    else:
+        pid_all = np.concatenate([e[1] for e in evals])
+        absum_all = np.concatenate([e[5] for e in evals], axis=1)
+        tail_all = np.concatenate([e[6] for e in evals], axis=1)
     # Per piece: its absolute sums.  A cell's scale (below) is at least the scale of any
     # one of its pieces (its own absolute sum for the quantity; and the sum over components
     # of the weighted smaller of the L and R absolute sums, or of the density's), so panels
     # whose tails are below rtol times their piece's scale pass whatever the cells; when all
     # do (the usual case), the cells' scales are not needed.
-    sums = np.zeros((P, 3 * G))
-    np.add.at(sums, pid_all, absum_all.T)
+    sums = _sum_by_piece(pid_all, absum_all, P)  # (P, 3G)
+    sums_t = sums.T
     own_m = np.minimum(sums[:, :G], sums[:, G : 2 * G]) @ wg
     own_f = sums[:, 2 * G :] @ wg
     own = np.maximum(
-        sums.T * wq,
+        sums_t * wq,
         np.concatenate((own_m, own_m, own_f)).reshape(3, 1, P).repeat(G, 1).reshape(3 * G, P),
     )
-    floor = np.maximum(eps64 * absum_all * wq, atol)
-    if (tail_all * wq <= np.maximum(rtol * own[:, pid_all], floor)).all():
+    tail_w = tail_all * wq
+    eps_w = eps64 * absum_all * wq
+    floor = np.maximum(eps_w, atol)
+    if (tail_w <= np.maximum(rtol * own.take(pid_all, axis=1), floor)).all():
         return _collect(
             pieces, density_pieces, G, [(e[0], e[1], e[4], e[5], e[7]) for e in evals], 0
         )
     # Cells' scales from the first evaluation.
     inc = np.zeros((n_cells + 1, P))
-    inc[plus, np.arange(P)] = 1.0
-    inc[minus, np.arange(P)] = 1.0
+    cols = np.arange(P)
+    inc[plus, cols] = 1.0
+    inc[minus, cols] = 1.0
     cell_abs = inc @ sums  # (cells + 1, 3G)
     absL, absR = cell_abs[:, :G], cell_abs[:, G : 2 * G]
     use_r = absR < absL
@@ -489,7 +495,11 @@ def integrate_pieces(
     for depth in range(_MAX_DEPTH + 1):
         refine = []
         for k, pg, ag, bg, vals, absum, tail, nodes in evals:
-            done = (tail * wq <= np.maximum(piece_tol[:, pg], eps64 * absum * wq)).all(axis=0)
+            if depth == 0 and len(evals) == 1:  # the weighted tails and floors from above
+                tw, ew = tail_w, eps_w
+            else:
+                tw, ew = tail * wq, eps64 * absum * wq
+            done = (tw <= np.maximum(piece_tol.take(pg, axis=1), ew)).all(axis=0)
             if done.all():
                 acc.append((k, pg, vals, absum, nodes))
                 continue
@@ -565,23 +575,36 @@ def _collect(
 ) -> PieceIntegrals:
     """Sum the accepted panels of each piece; keep the density nodes per rule."""
     P = pieces.size
-    pid = np.concatenate([x[1] for x in acc])
-    vals = np.concatenate([x[2] for x in acc], axis=1)
-    absum = np.concatenate([x[3] for x in acc], axis=1)
-    green = np.zeros((P, 10 * G))
-    np.add.at(green, pid, np.concatenate((vals, absum[: 2 * G]), axis=0).T)
+    if len(acc) == 1:
+        pid, vals, absum = acc[0][1], acc[0][2], acc[0][3]
+    else:
+        pid = np.concatenate([x[1] for x in acc])
+        vals = np.concatenate([x[2] for x in acc], axis=1)
+        absum = np.concatenate([x[3] for x in acc], axis=1)
+    green = _sum_by_piece(pid, vals, P).reshape(P, 8, G)
+    green_abs = _sum_by_piece(pid, absum[: 2 * G], P).reshape(P, 2, G)
     nodes = []
     for _, pg, _, _, (q, fw) in acc:
         sel = density_pieces[pg]
-        if sel.any():
-            nodes.append((pg[sel], q[sel], fw[sel]))
+        if sel.all():
+            nodes.append((pg, q, fw))
+        elif sel.any():
+            nodes.append((pg[sel], q.compress(sel, axis=0), fw.compress(sel, axis=0)))
     return PieceIntegrals(
-        green=green[:, : 8 * G].reshape(P, 8, G),
-        green_abs=green[:, 8 * G :].reshape(P, 2, G),
+        green=green,
+        green_abs=green_abs,
         nodes=nodes,
         panels=int(pid.size),
         unconverged=unconverged,
     )
+
+
+def _sum_by_piece(pid: IntArray, values: Array, P: int) -> Array:
+    """``out[p] = values[:, pid == p].sum(axis=1)``: ``(P, C)`` (C-contiguous) from
+    ``values (C, m)``, accumulated in panel order (as ``np.add.at`` would)."""
+    C = values.shape[0]
+    flat = pid[:, None] * C + np.arange(C)
+    return np.bincount(flat.ravel(), weights=values.T.ravel(), minlength=P * C).reshape(P, C)
 
 
 def _rule(k: int) -> tuple[Array, Array, Array]:
