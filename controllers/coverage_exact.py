@@ -161,12 +161,12 @@ def _jacobian(
     ab_all[:, 0] = geo.arc_inner
     ab_all[:, 1] = geo.arc_outer
     flat, vals = [], []
-    for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, m, 2)
+    for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, 2, m)
         ab = ab_all[k]  # (K, 2): robots a, b of each panel
-        K, m = q.shape[0], q.shape[1]
+        K, m = q.shape[0], q.shape[2]
         # With the nodes along the last axis: Y[0] = [q - p_a, q - p_b] and Y[1] = [q - c_a,
         # q - c_b], each (K, 2, 2, m) (panel, robot a/b, coordinate, node).
-        Y = q.transpose(0, 2, 1)[None, :, None] - pc.take(ab, axis=1)[..., None]
+        Y = q[None, :, None] - pc.take(ab, axis=1)[..., None]
         # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
         ker = Y[0] * iw2[ab][:, :, None, None]
         diff = ker[:, 0] - ker[:, 1]

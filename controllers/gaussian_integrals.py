@@ -314,7 +314,7 @@ class PieceIntegrals(NamedTuple):
         green: ``(P, 8, G)`` integrals of ``V dy`` (see :func:`green_values`) per piece.
         green_abs: ``(P, 2, G)`` integrals of ``|G0 dy|`` (the conditioning of each variant).
         nodes: per quadrature rule, the accepted panels on the pieces with ``density``:
-            ``(piece (K,), nodes (K, k, 2), mixture density times the weight (K, k))``
+            ``(piece (K,), nodes (K, 2, k), mixture density times the weight (K, k))``
             (for the boundary integrals (35)-(36)).
         panels: number of accepted panels; unconverged: panels left by the safety net's
             limits (0 in every case we have seen).
@@ -635,37 +635,57 @@ def _panel_values(
 ) -> tuple[Array, Array, Array, tuple[Array, Array]]:
     """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: integrals ``(8 G, m)`` (variant,
     moment, component); absolute sums and error estimates ``(3 G, m)`` of the checked
-    quantities (L and R masses and densities per component); and the nodes ``(m, k, 2)``
-    with the mixture density times the weight ``(m, k)``."""
+    quantities (L and R masses and densities per component); and the nodes ``(m, 2, k)``
+    (panel, coordinate, node) with the mixture density times the weight ``(m, k)``.
+
+    The nodes are laid out node-major, ``(k, m)``, so that the sums over each panel's nodes
+    run over whole contiguous rows (:func:`_node_sum`)."""
     xg, wgl, tail_rows = _RULES[k]
     m = pid.size
     G = comp.size
-    half = (0.5 * (b - a))[:, None]
-    s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
+    half = 0.5 * (b - a)
+    s = 0.5 * (a + b) + half * xg[:, None]  # (k, m)
     # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
     # and the tangent's y-component cos(ks) t_y + sin(ks) n_y; one sine serves both.
-    fr = pieces.frame[pid]  # (m, 7)
-    ks = fr[:, 6, None] * s
+    fr = pieces.frame.take(pid, axis=0)  # (m, 7)
+    ks = fr[:, 6] * s
     sk = np.sin(ks)
     hk = 0.5 * ks
     sh = np.sin(hk)
     nz = ks != 0.0
-    one = np.ones((2, m, k))
+    one = np.ones((2, k, m))
     A = s * np.divide(sk, ks, out=one[0], where=nz)
     B = s * sh * np.divide(sh, hk, out=one[1], where=nz)
-    q = fr[:, None, 0:2] + A[..., None] * fr[:, None, 2:4] + B[..., None] * fr[:, None, 4:6]
-    qx, qy = q[..., 0].reshape(-1), q[..., 1].reshape(-1)  # views
-    ty = ((1.0 - 2.0 * sh * sh) * fr[:, 3, None] + sk * fr[:, 5, None]).ravel()  # cos = 1 - 2 sin^2
-    w2 = half * wgl  # (m, k)
-    w = w2.ravel()
-    V, f = green_values(qx, qy, comp, domain, weight=w * ty)
-    vals = V.reshape(8 * G, m, k).sum(axis=2)
-    chk = np.empty((3, G, m * k))
+    qx = fr[:, 0] + A * fr[:, 2] + B * fr[:, 4]
+    qy = fr[:, 1] + A * fr[:, 3] + B * fr[:, 5]
+    ty = (1.0 - 2.0 * sh * sh) * fr[:, 3] + sk * fr[:, 5]  # cos = 1 - 2 sin^2
+    w = half * wgl[:, None]  # (k, m)
+    V, f = green_values(qx.ravel(), qy.ravel(), comp, domain, weight=(w * ty).ravel())
+    vals = _node_sum(V.reshape(8 * G, k, m))
+    chk = np.empty((3, G, k * m))
     chk[0] = V[0]
     chk[1] = V[4]
-    np.multiply(f, (w2 * density_pieces[pid][:, None]).ravel(), out=chk[2])
-    chk = chk.reshape(3 * G, m, k)
-    absum = np.abs(chk).sum(axis=2)
-    coef = np.abs(chk @ tail_rows.T)  # (3G, m, 2); includes w_m and the half length
-    tail = 2.0 * (coef[..., 0] + coef[..., 1])
-    return vals, absum, tail, (q, ((comp.weight @ f) * w).reshape(m, k))
+    np.multiply(f, (w * density_pieces[pid]).ravel(), out=chk[2])
+    chk = chk.reshape(3 * G, k, m)
+    absum = _node_sum(np.abs(chk))
+    coef = np.abs(tail_rows @ chk)  # (3G, 2, m); includes w_m and the half length
+    tail = 2.0 * (coef[:, 0] + coef[:, 1])
+    q = np.empty((m, 2, k))
+    q[:, 0] = qx.T
+    q[:, 1] = qy.T
+    fw = ((comp.weight @ f).reshape(k, m) * w).T
+    return vals, absum, tail, (q, fw)
+
+
+def _node_sum(v: Array) -> Array:
+    """``v (C, k, m)`` summed over its nodes (axis 1) in the order of numpy's pairwise sum
+    along a contiguous axis (for ``k`` = 8 and 16: ``((v0 + v1) + (v2 + v3)) + ((v4 + v5) +
+    (v6 + v7))`` with ``v_j + v_{j+8}`` first), so the result is the same as summing the
+    panel-major layout, but over whole rows."""
+    if v.shape[1] == 16:
+        v = v[:, :8] + v[:, 8:]
+    elif v.shape[1] != 8:
+        return np.ascontiguousarray(v.transpose(0, 2, 1)).sum(axis=2)
+    v = v[:, 0::2] + v[:, 1::2]
+    v = v[:, 0::2] + v[:, 1::2]
+    return v[:, 0] + v[:, 1]
