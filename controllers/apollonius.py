@@ -270,7 +270,8 @@ def crossing_parameters(kappa: Array, A2: Array | float, Ba: Array, Bb: Array, C
         np.divide(qc, qq, out=tau[..., 1])
         k = kappa[..., None]
         x = 0.5 * k * tau
-        s = np.where(x == 0.0, tau, 2.0 * np.arctan(x) / np.where(k > 0.0, k, 1.0))
+        # (Where k = 0, x is 0 -- then s = tau -- or NaN, and s is NaN either way.)
+        s = np.where(x == 0.0, tau, 2.0 * np.arctan(x) / k)
     # A line has no point at infinity; a double root is reported twice (a tangency).
     s[~np.isfinite(s)] = np.nan
     return s

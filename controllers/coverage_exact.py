@@ -85,8 +85,9 @@ def exact_coverage(
     ends[1, na:] = ee
     pieces = Pieces(frame=frame, lo=lohi[:, 0], hi=lohi[:, 1], ends=ends)
     plus = np.concatenate((geo.arc_outer, geo.edge_owner[vert]))
-    minus = np.full(P, n)
+    minus = np.empty(P, dtype=np.int64)
     minus[:na] = geo.arc_inner
+    minus[na:] = n
     dens = np.zeros(P, dtype=bool)
     if jacobian:
         dens[:na] = True
@@ -107,7 +108,12 @@ def exact_coverage(
     use_r = absm[:, 1] < absm[:, 0]  # (N, G): the better-conditioned variant
     vals = np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)  # (4, N, G)
     wg = comp.weight
-    m0, qx, qy, m2 = vals  # (N, G) each: mass, first moments about mu, second moment about mu
+    m0, qx, qy, m2 = (
+        vals[0],
+        vals[1],
+        vals[2],
+        vals[3],
+    )  # (N, G): mass, first and second moments about mu
     masses = m0 @ wg
     mux, muy = comp.mu[:, 0], comp.mu[:, 1]
     moments = np.empty((n, 2))

@@ -90,6 +90,8 @@ _MAX_PANEL_ANGLE = 0.25 * np.pi
 #: fraction of the scale of the cells it bounds (catching only panels the layout left
 #: clearly unresolved), at most ``_MAX_DEPTH`` times and ``_MAX_REFINED`` panels a round.
 _CHECK_RTOL = 1e-2
+#: Rounding floor of the safety net's checks.
+_EPS64 = 64.0 * float(np.finfo(np.float64).eps)
 _MAX_DEPTH = 40
 _MAX_REFINED = 20000
 
@@ -442,7 +444,7 @@ def integrate_pieces(
         (k, pg, ag, bg, *_panel_values(pieces, density_pieces, comp, domain, pg, ag, bg, k))
         for k, pg, ag, bg in groups
     ]
-    eps64 = 64.0 * np.finfo(np.float64).eps  # rounding floor
+    eps64 = _EPS64
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
     if len(evals) == 1:
@@ -581,8 +583,7 @@ def _collect(
         pid = np.concatenate([x[1] for x in acc])
         vals = np.concatenate([x[2] for x in acc], axis=1)
         absum = np.concatenate([x[3] for x in acc], axis=1)
-    green = _sum_by_piece(pid, vals, P).reshape(P, 8, G)
-    green_abs = _sum_by_piece(pid, absum[: 2 * G], P).reshape(P, 2, G)
+    green = _sum_by_piece(pid, np.concatenate((vals, absum[: 2 * G])), P)  # (P, 10 G)
     nodes = []
     for _, pg, _, _, (q, fw) in acc:
         sel = density_pieces[pg]
@@ -591,8 +592,8 @@ def _collect(
         elif sel.any():
             nodes.append((pg[sel], q.compress(sel, axis=0), fw.compress(sel, axis=0)))
     return PieceIntegrals(
-        green=green,
-        green_abs=green_abs,
+        green=green[:, : 8 * G].reshape(P, 8, G),
+        green_abs=green[:, 8 * G :].reshape(P, 2, G),
         nodes=nodes,
         panels=int(pid.size),
         unconverged=unconverged,
