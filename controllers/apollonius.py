@@ -219,7 +219,7 @@ def pair_frames(
     swap = w[second] < w[first]
     inner = np.where(swap, second, first)
     outer = np.where(swap, first, second)
-    p_in, p_out = p[inner], p[outer]
+    p_in, p_out = p.take(inner, axis=0), p.take(outer, axis=0)
     w_in, w_out = w[inner], w[outer]
     d = p_in - p_out
     dist = np.hypot(d[:, 0], d[:, 1])

@@ -641,7 +641,7 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         rows = np.concatenate([x[0] for x in parts])
         ilo = np.concatenate([x[1] for x in parts])
         ihi = np.concatenate([x[2] for x in parts])
-    afr = frame[rows]  # the shared pieces' curves (packed as in pair_frames)
+    afr = frame.take(rows, axis=0)  # the shared pieces' curves (packed as in pair_frames)
     arc_q0, arc_t, arc_n, arc_k = afr[:, 0:2], afr[:, 2:4], afr[:, 4:6], afr[:, 6]
     arc_s = _columns(ilo, ihi)
     # End points (2, A, 2): at s0, then at s1.
@@ -714,11 +714,12 @@ def _pair_pieces(
             ks = klist
         w_in = w[inner][:, None]
         w_k = w[ks]
-        pin = p[inner]
+        pin = p.take(inner, axis=0)
         dix = (q0[:, 0] - pin[:, 0])[:, None]
         diy = (q0[:, 1] - pin[:, 1])[:, None]
-        dkx = q0[:, 0, None] - p[ks, 0]
-        dky = q0[:, 1, None] - p[ks, 1]
+        pk = p.take(ks, axis=0)  # (npairs, kk, 2)
+        dkx = q0[:, 0, None] - pk[..., 0]
+        dky = q0[:, 1, None] - pk[..., 1]
         ai = 1.0 / (w_in * w_in)
         ak = 1.0 / (w_k * w_k)
         bx = 2.0 * (dix * ai - dkx * ak)
@@ -752,7 +753,7 @@ def _pair_pieces(
     ok &= hi > lo  # (comparisons with NaN raise no floating-point warning)
     rows, cols_ = ok.nonzero()
     ilo, ihi = lo[rows, cols_], hi[rows, cols_]
-    fr = frame[rows]
+    fr = frame.take(rows, axis=0)
     A_, B_ = curve_offsets(fr[:, 6], 0.5 * (ilo + ihi))
     qm = fr[:, 0:2] + A_[:, None] * fr[:, 2:4] + B_[:, None] * fr[:, 4:6]
     margin = 1e-12 * max(xmax - xmin, ymax - ymin)
@@ -763,7 +764,8 @@ def _pair_pieces(
         & (qm[:, 1] < ymax - margin)
     )
     sel = inbox.nonzero()[0]
-    sel = sel[_on_boundary(qm[sel], inner[rows[sel]], outer[rows[sel]], p, w, blocks, d, _TIE_RTOL)]
+    rs = rows[sel]
+    sel = sel[_on_boundary(qm.take(sel, axis=0), inner[rs], outer[rs], p, w, blocks, d, _TIE_RTOL)]
     rows, cols_, ilo, ihi = rows[sel], cols_[sel], ilo[sel], ihi[sel]
     rows, ilo, ihi = _merge_runs(rows, cols_, ilo, ihi, S[:, 0], period, ncut)
     return rows + first, ilo, ihi
@@ -821,10 +823,13 @@ def _merge_runs(
     brk = np.ones(rows.size + 1, dtype=bool)
     brk[1:-1] = (rows[1:] != rows[:-1]) | (lo[1:] != hi[:-1])
     start, end = brk[:-1], brk[1:]
-    if start.all() and not (cols == ncut - 1).any():
-        return rows, lo, hi
-    r_rows, r_lo, r_hi = rows[start], lo[start], hi[end]
-    r_wrap = cols[end] == ncut - 1
+    wrap = cols == ncut - 1
+    if start.all():  # nothing to merge within a curve's runs
+        if not wrap.any():
+            return rows, lo, hi
+        r_rows, r_lo, r_hi, r_wrap = rows, lo, hi, wrap
+    else:
+        r_rows, r_lo, r_hi, r_wrap = rows[start], lo[start], hi[end], wrap[end]
     # A circle whose last run ends with the wrap interval and whose first run starts at
     # the first cut: join them into one run.
     newrow = np.ones(r_rows.size + 1, dtype=bool)
@@ -834,6 +839,7 @@ def _merge_runs(
     join = (fr != lr) & r_wrap[lr] & (r_lo[fr] == first_cut[r_rows[fr]])
     if join.any():
         f, l = fr[join], lr[join]
+        r_lo, r_hi = r_lo.copy(), r_hi.copy()  # (the inputs stay as they are)
         r_lo[f] = r_lo[l]
         r_hi[f] = r_hi[f] + period[r_rows[f]]
         keep = np.ones(r_rows.size, dtype=bool)
@@ -873,15 +879,16 @@ def _edge_pieces(
     u, e = u[order], e[order]
     same = (e[1:] == e[:-1]) & (u[1:] > u[:-1])
     u0, u1, e = u[:-1][same], u[1:][same], e[:-1][same]
-    dirs = _EDGE_DIR[e]
-    start = corners[e] + u0[:, None] * dirs
-    end = corners[e] + u1[:, None] * dirs
+    dirs = _EDGE_DIR.take(e, axis=0)
+    ce = corners.take(e, axis=0)
+    start = ce + u0[:, None] * dirs
+    end = ce + u1[:, None] * dirs
     owner = _owner(0.5 * (start + end), p, w, blocks, d)
     # brk[i]: segment i starts a run of one owner on one edge (brk[size]: the sentinel).
     brk = np.ones(e.size + 1, dtype=bool)
     brk[1:-1] = (e[1:] != e[:-1]) | (owner[1:] != owner[:-1])
     first, last = brk[:-1], brk[1:]
-    return owner[first], e[first], start[first], end[last]
+    return owner[first], e[first], start.compress(first, axis=0), end.compress(last, axis=0)
 
 
 def _owner(q: Array, p: Array, w: Array, blocks: _Blocks, d: Domain) -> IntArray:

@@ -197,13 +197,12 @@ def green_values(
     phi = np.exp(-0.5 * z * z)
     phi *= _INV_SQRT_2PI
     # One tail evaluation t = Phi(-|z|) gives both Phi(z) and 1 - Phi(z) to full relative
-    # accuracy: Phi(z) = t where z < 0 and 1 - t elsewhere (blended arithmetically).
-    # (Adding 0 or 1 - 2t to t is exact where the result is the small tail.)
+    # accuracy: Phi(z) = t where z < 0 and t + (1 - 2t) elsewhere, and the other way round.
     t = ndtr(-np.abs(z))
-    gap = 1.0 - 2.0 * t
+    tg = t + (1.0 - 2.0 * t)
     neg = z < 0.0
-    cdf = t + gap * ~neg
-    ccdf = t + gap * neg
+    cdf = np.where(neg, t, tg)
+    ccdf = np.where(neg, tg, t)
     m2s2 = mc * mc + sc * sc
     sphi = sc * phi
     xs = xm * sphi
@@ -349,7 +348,8 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     big = ang > np.pi
     if big.any():
         Rb = R[big]
-        lc = (pieces.q0[big] + Rb * pieces.n[big]) @ E.T
+        fb = pieces.frame[big]
+        lc = (fb[:, 0:2] + Rb * fb[:, 4:6]) @ E.T
         lmin[big] = lc - Rb
         lmax[big] = lc + Rb
     step = _BREAK_STEP * om
@@ -484,13 +484,14 @@ def integrate_pieces(
     mass_scale = np.minimum(absL, absR) @ wg
     dens_scale = cell_abs[:, 2 * G :] @ wg
     mass_scale[n_cells] = dens_scale[n_cells] = np.inf
-    sp, sm = mass_scale[plus, None], mass_scale[minus, None]
-    rp, rm = use_r[plus], use_r[minus]
-    piece_tol = np.empty((3, P, G))
-    np.minimum(np.where(rp, np.inf, sp), np.where(rm, np.inf, sm), out=piece_tol[0])
-    np.minimum(np.where(rp, sp, np.inf), np.where(rm, sm, np.inf), out=piece_tol[1])
-    piece_tol[2] = np.minimum(dens_scale[plus], dens_scale[minus])[:, None]
-    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(0, 2, 1).reshape(3 * G, P))
+    # Per cell and checked quantity (L mass, R mass, density) and component: its scale if
+    # the cell uses that variant (inf otherwise); a piece takes the smaller of its two cells'.
+    cell_tol = np.empty((n_cells + 1, 3, G))
+    cell_tol[:, 0] = np.where(use_r, np.inf, mass_scale[:, None])
+    cell_tol[:, 1] = np.where(use_r, mass_scale[:, None], np.inf)
+    cell_tol[:, 2] = dens_scale[:, None]
+    piece_tol = np.minimum(cell_tol.take(plus, axis=0), cell_tol.take(minus, axis=0))  # (P,3,G)
+    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(1, 2, 0).reshape(3 * G, P))
     budget = max(_MAX_REFINED, 4 * pid.size)
     acc = []
     unconverged = 0
