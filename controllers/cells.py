@@ -142,8 +142,7 @@ def validate_inputs(
     if n > 1:
         if n <= 32:
             same = (p[:, None, 0] == p[None, :, 0]) & (p[:, None, 1] == p[None, :, 1])
-            same[np.arange(n), np.arange(n)] = False
-            hit = same.any()
+            hit = np.count_nonzero(same) > n  # the diagonal (p finite) is n of them
         else:
             order = np.lexsort((p[:, 1], p[:, 0]))
             hit = (p[order[1:]] == p[order[:-1]]).all(axis=1).any()
