@@ -734,7 +734,7 @@ def _pair_pieces(
     S = np.sort(cuts, axis=1)  # NaN last
     nfin = np.isfinite(S).sum(axis=1)
     curved = kappa > 0.0
-    period = np.divide(2.0 * np.pi, kappa, out=np.full(npairs, np.inf), where=curved)
+    period = np.where(curved, 2.0 * np.pi / np.where(curved, kappa, 1.0), np.inf)
     # Candidate intervals: consecutive cuts, plus a circle's wrap-around (last column).
     ncut = S.shape[1]
     lo = np.empty((npairs, ncut))
@@ -747,11 +747,12 @@ def _pair_pieces(
     if full.any():
         lo[full, -1] = -0.5 * period[full]
         hi[full, -1] = 0.5 * period[full]
-    ok = np.arange(ncut)[None, :] + 1 < nfin[:, None]
+    ok = np.arange(1, ncut + 1) < nfin[:, None]
     ok[:, -1] = curved
     ok &= hi > lo  # (comparisons with NaN raise no floating-point warning)
-    rows, cols_ = ok.nonzero()
-    ilo, ihi = lo[rows, cols_], hi[rows, cols_]
+    flat = ok.ravel().nonzero()[0]
+    rows, cols_ = np.divmod(flat, ncut)
+    ilo, ihi = lo.ravel()[flat], hi.ravel()[flat]
     fr = frame.take(rows, axis=0)
     A_, B_ = curve_offsets(fr[:, 6], 0.5 * (ilo + ihi))
     qm = fr[:, 0:2] + A_[:, None] * fr[:, 2:4] + B_[:, None] * fr[:, 4:6]
