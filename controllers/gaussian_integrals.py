@@ -90,6 +90,8 @@ _MAX_PANEL_ANGLE = 0.25 * np.pi
 #: fraction of the scale of the cells it bounds (catching only panels the layout left
 #: clearly unresolved), at most ``_MAX_DEPTH`` times and ``_MAX_REFINED`` panels a round.
 _CHECK_RTOL = 1e-2
+#: Rounding floor of the safety net's checks.
+_EPS64 = 64.0 * float(np.finfo(np.float64).eps)
 _MAX_DEPTH = 40
 _MAX_REFINED = 20000
 
@@ -146,14 +148,16 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
     rows[0, 0], rows[0, 1], rows[0, 2], rows[0, 3] = 0.0, 1.0, muy, sy
     rows[1, 0], rows[1, 1] = 1.0 / norm, -beta / norm
     rows[1, 2], rows[1, 3] = (mux - beta * muy) / norm, sc / norm
-    use = [np.ones(G, dtype=bool), np.ones(G, dtype=bool)]
     nz = beta != 0.0
     safe = np.where(nz, beta, 1.0)
-    for r, edge, flag in ((2, xmin, left), (3, xmax, right)):
-        ye = muy + (edge - mux) / safe
-        rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3] = 0.0, 1.0, ye, sc / np.abs(safe)
-        use.append(flag & nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy))
-    lines = rows.transpose(0, 2, 1)[np.array(use)]  # (L, 4)
+    # Rows 2 and 3 (the left and right edges) at once.
+    ye = muy + (np.array(((xmin,), (xmax,))) - mux) / safe  # (2, G)
+    rows[2:, 0], rows[2:, 1], rows[2:, 2], rows[2:, 3] = 0.0, 1.0, ye, sc / np.abs(safe)
+    use = np.empty((4, G), dtype=bool)
+    use[:2] = True
+    use[2], use[3] = left, right
+    use[2:] &= nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy)
+    lines = rows.transpose(0, 2, 1)[use]  # (L, 4)
     return Components(
         weight=weights,
         mu=mu,
@@ -161,8 +165,8 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
         beta=beta,
         sc=sc,
         norm_y=_INV_SQRT_2PI / sy,
-        left=np.flatnonzero(left),
-        right=np.flatnonzero(right),
+        left=left.nonzero()[0],
+        right=right.nonzero()[0],
         line_e=lines[:, :2],
         line_c=lines[:, 2],
         line_om=lines[:, 3],
@@ -193,13 +197,12 @@ def green_values(
     phi = np.exp(-0.5 * z * z)
     phi *= _INV_SQRT_2PI
     # One tail evaluation t = Phi(-|z|) gives both Phi(z) and 1 - Phi(z) to full relative
-    # accuracy: Phi(z) = t where z < 0 and 1 - t elsewhere (blended arithmetically).
-    # (Adding 0 or 1 - 2t to t is exact where the result is the small tail.)
+    # accuracy: Phi(z) = t where z < 0 and t + (1 - 2t) elsewhere, and the other way round.
     t = ndtr(-np.abs(z))
-    gap = 1.0 - 2.0 * t
+    tg = t + (1.0 - 2.0 * t)
     neg = z < 0.0
-    cdf = t + gap * ~neg
-    ccdf = t + gap * neg
+    cdf = np.where(neg, t, tg)
+    ccdf = np.where(neg, tg, t)
     m2s2 = mc * mc + sc * sc
     sphi = sc * phi
     xs = xm * sphi
@@ -265,20 +268,44 @@ def _edge_terms(
 
 class Pieces(NamedTuple):
     """Boundary pieces to integrate along: ``q(s) = q0 + A(s) t + B(s) n``, ``s in [lo, hi]``
-    (see :func:`controllers.apollonius.curve_offsets`)."""
+    (see :func:`controllers.apollonius.curve_offsets`).
 
-    q0: Array
-    t: Array
-    n: Array
-    kappa: Array
+    The frames are packed into one array (one gather per set of panels): ``frame[:, 0:2]``
+    is ``q0``, ``frame[:, 2:4]`` is ``t``, ``frame[:, 4:6]`` is ``n`` and ``frame[:, 6]`` is
+    the curvature; ``ends[0]`` and ``ends[1]`` are the points ``q(lo)`` and ``q(hi)``."""
+
+    frame: Array  # (P, 7)
     lo: Array
     hi: Array
-    start: Array  # (P, 2) q(lo)
-    end: Array  # (P, 2) q(hi)
+    ends: Array  # (2, P, 2)
 
     @property
     def size(self) -> int:
         return int(self.lo.size)
+
+    @property
+    def q0(self) -> Array:
+        return self.frame[:, 0:2]
+
+    @property
+    def t(self) -> Array:
+        return self.frame[:, 2:4]
+
+    @property
+    def n(self) -> Array:
+        return self.frame[:, 4:6]
+
+    @property
+    def kappa(self) -> Array:
+        return self.frame[:, 6]
+
+    @property
+    def start(self) -> Array:
+        return self.ends[0]
+
+    @property
+    def end(self) -> Array:
+        return self.ends[1]
 
 
 class PieceIntegrals(NamedTuple):
@@ -288,7 +315,7 @@ class PieceIntegrals(NamedTuple):
         green: ``(P, 8, G)`` integrals of ``V dy`` (see :func:`green_values`) per piece.
         green_abs: ``(P, 2, G)`` integrals of ``|G0 dy|`` (the conditioning of each variant).
         nodes: per quadrature rule, the accepted panels on the pieces with ``density``:
-            ``(piece (K,), nodes (K, k, 2), mixture density times the weight (K, k))``
+            ``(piece (K,), nodes (K, 2, k), mixture density times the weight (K, k))``
             (for the boundary integrals (35)-(36)).
         panels: number of accepted panels; unconverged: panels left by the safety net's
             limits (0 in every case we have seen).
@@ -308,45 +335,45 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     # Range of e . q over each piece (conservative): the chord's end points widened by
     # the sagitta, or the whole circle for arcs of more than half a turn.
-    l0 = pieces.start @ E.T  # (P, L)
-    l1 = pieces.end @ E.T
-    lmin, lmax = np.minimum(l0, l1), np.maximum(l0, l1)
+    P, L = pieces.size, E.shape[0]
+    l01 = pieces.ends @ E.T  # (2, P, L)
+    lmin, lmax = np.minimum(l01[0], l01[1]), np.maximum(l01[0], l01[1])
     kap = pieces.kappa
     curved = kap > 0
-    R = np.divide(1.0, kap, out=np.zeros_like(kap), where=curved)[:, None]  # 0 for lines
+    R = np.divide(1.0, kap, out=np.zeros(P), where=curved)[:, None]  # 0 for lines
     ang = kap * (pieces.hi - pieces.lo)
     sag = (2.0 * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None] * R
     lmin -= sag
     lmax += sag
     big = ang > np.pi
     if big.any():
-        lc = (pieces.q0[big] + R[big] * pieces.n[big]) @ E.T
-        lmin[big] = lc - R[big]
-        lmax[big] = lc + R[big]
+        Rb = R[big]
+        fb = pieces.frame[big]
+        lc = (fb[:, 0:2] + Rb * fb[:, 4:6]) @ E.T
+        lmin[big] = lc - Rb
+        lmax[big] = lc + Rb
     step = _BREAK_STEP * om
     kmax = int(_BREAK_SPAN // _BREAK_STEP)
     klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
     khi = np.minimum(np.floor((lmax - c0) / step), kmax)
     # A piece over which every factor changes by less than one step needs no break.
     count = np.where(lmax - lmin > step, np.maximum(khi - klo + 1.0, 0.0), 0.0).astype(np.int64)
-    idx = count.ravel().nonzero()[0]
+    count = count.ravel()
+    idx = count.nonzero()[0]
     if idx.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
-    cnt = count.ravel()[idx]
+    cnt = count[idx]
     combo = idx.repeat(cnt)
     kk = np.arange(combo.size) - (cnt.cumsum() - cnt).repeat(cnt)
     kk = kk + klo.ravel()[idx].repeat(cnt)
-    pi_, li = np.divmod(combo, E.shape[0])
-    # e . t, e . n, e . q0 for every (piece, line) pair, then pick the combinations.
-    et = (pieces.t @ E.T).ravel()[combo]
-    en = (pieces.n @ E.T).ravel()[combo]
-    eq = (pieces.q0 @ E.T).ravel()[combo]
-    roots = crossing_parameters(
-        kap[pi_], np.zeros(pi_.size), et, en, eq - (c0[li] + kk * step[li])
-    )  # (M, 2)
+    pi_, li = np.divmod(combo, L)
+    # e . q0, e . t, e . n for every (piece, line) pair, then pick the combinations.
+    eq, et, en = (pieces.frame[:, :6].reshape(P, 3, 2) @ E.T)[pi_, :, li].T
+    kp = kap[pi_]
+    roots = crossing_parameters(kp, 0.0, et, en, eq - (c0[li] + kk * step[li]))  # (M, 2)
     lo, hi = pieces.lo[pi_, None], pieces.hi[pi_, None]
-    curved = kap[pi_, None] > 0
-    per = 2.0 * np.pi / np.where(curved, kap[pi_, None], 1.0)
+    curved = kp[:, None] > 0
+    per = 2.0 * np.pi / np.where(curved, kp[:, None], 1.0)
     s = np.where(curved, lo + np.mod(roots - lo, per), roots)
     r, c = ((s > lo) & (s < hi)).nonzero()
     return pi_[r], s[r, c]
@@ -417,54 +444,65 @@ def integrate_pieces(
         (k, pg, ag, bg, *_panel_values(pieces, density_pieces, comp, domain, pg, ag, bg, k))
         for k, pg, ag, bg in groups
     ]
-    eps64 = 64.0 * np.finfo(np.float64).eps  # rounding floor
+    eps64 = _EPS64
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
-    pid_all = np.concatenate([e[1] for e in evals])
-    absum_all = np.concatenate([e[5] for e in evals], axis=1)
-    tail_all = np.concatenate([e[6] for e in evals], axis=1)
+    if len(evals) == 1:
+        pid_all, absum_all, tail_all = evals[0][1], evals[0][5], evals[0][6]
+    else:
+        pid_all = np.concatenate([e[1] for e in evals])
+        absum_all = np.concatenate([e[5] for e in evals], axis=1)
+        tail_all = np.concatenate([e[6] for e in evals], axis=1)
     # Per piece: its absolute sums.  A cell's scale (below) is at least the scale of any
     # one of its pieces (its own absolute sum for the quantity; and the sum over components
     # of the weighted smaller of the L and R absolute sums, or of the density's), so panels
     # whose tails are below rtol times their piece's scale pass whatever the cells; when all
     # do (the usual case), the cells' scales are not needed.
-    sums = np.zeros((P, 3 * G))
-    np.add.at(sums, pid_all, absum_all.T)
+    sums = _sum_by_piece(pid_all, absum_all, P)  # (P, 3G)
+    sums_t = sums.T
     own_m = np.minimum(sums[:, :G], sums[:, G : 2 * G]) @ wg
     own_f = sums[:, 2 * G :] @ wg
     own = np.maximum(
-        sums.T * wq,
+        sums_t * wq,
         np.concatenate((own_m, own_m, own_f)).reshape(3, 1, P).repeat(G, 1).reshape(3 * G, P),
     )
-    floor = np.maximum(eps64 * absum_all * wq, atol)
-    if (tail_all * wq <= np.maximum(rtol * own[:, pid_all], floor)).all():
+    tail_w = tail_all * wq
+    eps_w = eps64 * absum_all * wq
+    floor = np.maximum(eps_w, atol)
+    if (tail_w <= np.maximum(rtol * own.take(pid_all, axis=1), floor)).all():
         return _collect(
             pieces, density_pieces, G, [(e[0], e[1], e[4], e[5], e[7]) for e in evals], 0
         )
     # Cells' scales from the first evaluation.
     inc = np.zeros((n_cells + 1, P))
-    inc[plus, np.arange(P)] = 1.0
-    inc[minus, np.arange(P)] = 1.0
+    cols = np.arange(P)
+    inc[plus, cols] = 1.0
+    inc[minus, cols] = 1.0
     cell_abs = inc @ sums  # (cells + 1, 3G)
     absL, absR = cell_abs[:, :G], cell_abs[:, G : 2 * G]
     use_r = absR < absL
     mass_scale = np.minimum(absL, absR) @ wg
     dens_scale = cell_abs[:, 2 * G :] @ wg
     mass_scale[n_cells] = dens_scale[n_cells] = np.inf
-    sp, sm = mass_scale[plus, None], mass_scale[minus, None]
-    rp, rm = use_r[plus], use_r[minus]
-    piece_tol = np.empty((3, P, G))
-    np.minimum(np.where(rp, np.inf, sp), np.where(rm, np.inf, sm), out=piece_tol[0])
-    np.minimum(np.where(rp, sp, np.inf), np.where(rm, sm, np.inf), out=piece_tol[1])
-    piece_tol[2] = np.minimum(dens_scale[plus], dens_scale[minus])[:, None]
-    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(0, 2, 1).reshape(3 * G, P))
+    # Per cell and checked quantity (L mass, R mass, density) and component: its scale if
+    # the cell uses that variant (inf otherwise); a piece takes the smaller of its two cells'.
+    cell_tol = np.empty((n_cells + 1, 3, G))
+    cell_tol[:, 0] = np.where(use_r, np.inf, mass_scale[:, None])
+    cell_tol[:, 1] = np.where(use_r, mass_scale[:, None], np.inf)
+    cell_tol[:, 2] = dens_scale[:, None]
+    piece_tol = np.minimum(cell_tol.take(plus, axis=0), cell_tol.take(minus, axis=0))  # (P,3,G)
+    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(1, 2, 0).reshape(3 * G, P))
     budget = max(_MAX_REFINED, 4 * pid.size)
     acc = []
     unconverged = 0
     for depth in range(_MAX_DEPTH + 1):
         refine = []
         for k, pg, ag, bg, vals, absum, tail, nodes in evals:
-            done = (tail * wq <= np.maximum(piece_tol[:, pg], eps64 * absum * wq)).all(axis=0)
+            if depth == 0 and len(evals) == 1:  # the weighted tails and floors from above
+                tw, ew = tail_w, eps_w
+            else:
+                tw, ew = tail * wq, eps64 * absum * wq
+            done = (tw <= np.maximum(piece_tol.take(pg, axis=1), ew)).all(axis=0)
             if done.all():
                 acc.append((k, pg, vals, absum, nodes))
                 continue
@@ -540,16 +578,20 @@ def _collect(
 ) -> PieceIntegrals:
     """Sum the accepted panels of each piece; keep the density nodes per rule."""
     P = pieces.size
-    pid = np.concatenate([x[1] for x in acc])
-    vals = np.concatenate([x[2] for x in acc], axis=1)
-    absum = np.concatenate([x[3] for x in acc], axis=1)
-    green = np.zeros((P, 10 * G))
-    np.add.at(green, pid, np.concatenate((vals, absum[: 2 * G]), axis=0).T)
+    if len(acc) == 1:
+        pid, vals, absum = acc[0][1], acc[0][2], acc[0][3]
+    else:
+        pid = np.concatenate([x[1] for x in acc])
+        vals = np.concatenate([x[2] for x in acc], axis=1)
+        absum = np.concatenate([x[3] for x in acc], axis=1)
+    green = _sum_by_piece(pid, np.concatenate((vals, absum[: 2 * G])), P)  # (P, 10 G)
     nodes = []
     for _, pg, _, _, (q, fw) in acc:
         sel = density_pieces[pg]
-        if sel.any():
-            nodes.append((pg[sel], q[sel], fw[sel]))
+        if sel.all():
+            nodes.append((pg, q, fw))
+        elif sel.any():
+            nodes.append((pg[sel], q.compress(sel, axis=0), fw.compress(sel, axis=0)))
     return PieceIntegrals(
         green=green[:, : 8 * G].reshape(P, 8, G),
         green_abs=green[:, 8 * G :].reshape(P, 2, G),
@@ -557,6 +599,14 @@ def _collect(
         panels=int(pid.size),
         unconverged=unconverged,
     )
+
+
+def _sum_by_piece(pid: IntArray, values: Array, P: int) -> Array:
+    """``out[p] = values[:, pid == p].sum(axis=1)``: ``(P, C)`` (C-contiguous) from
+    ``values (C, m)``, accumulated in panel order (as ``np.add.at`` would)."""
+    C = values.shape[0]
+    flat = pid[:, None] * C + np.arange(C)
+    return np.bincount(flat.ravel(), weights=values.T.ravel(), minlength=P * C).reshape(P, C)
 
 
 def _rule(k: int) -> tuple[Array, Array, Array]:
@@ -587,38 +637,57 @@ def _panel_values(
 ) -> tuple[Array, Array, Array, tuple[Array, Array]]:
     """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: integrals ``(8 G, m)`` (variant,
     moment, component); absolute sums and error estimates ``(3 G, m)`` of the checked
-    quantities (L and R masses and densities per component); and the nodes ``(m, k, 2)``
-    with the mixture density times the weight ``(m, k)``."""
+    quantities (L and R masses and densities per component); and the nodes ``(m, 2, k)``
+    (panel, coordinate, node) with the mixture density times the weight ``(m, k)``.
+
+    The nodes are laid out node-major, ``(k, m)``, so that the sums over each panel's nodes
+    run over whole contiguous rows (:func:`_node_sum`)."""
     xg, wgl, tail_rows = _RULES[k]
     m = pid.size
     G = comp.size
-    half = (0.5 * (b - a))[:, None]
-    s = (0.5 * (a + b))[:, None] + half * xg  # (m, k)
+    half = 0.5 * (b - a)
+    s = 0.5 * (a + b) + half * xg[:, None]  # (k, m)
     # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
     # and the tangent's y-component cos(ks) t_y + sin(ks) n_y; one sine serves both.
-    ks = pieces.kappa[pid][:, None] * s
+    fr = pieces.frame.take(pid, axis=0)  # (m, 7)
+    ks = fr[:, 6] * s
     sk = np.sin(ks)
     hk = 0.5 * ks
     sh = np.sin(hk)
     nz = ks != 0.0
-    A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
-    B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
-    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
-    qx = (q0[:, 0, None] + A * t[:, 0, None] + B * n[:, 0, None]).ravel()
-    qy = (q0[:, 1, None] + A * t[:, 1, None] + B * n[:, 1, None]).ravel()
-    ty = ((1.0 - 2.0 * sh * sh) * t[:, 1, None] + sk * n[:, 1, None]).ravel()  # cos = 1 - 2 sin^2
-    w = (half * wgl).ravel()
-    V, f = green_values(qx, qy, comp, domain, weight=w * ty)
-    vals = V.reshape(8 * G, m, k).sum(axis=2)
-    chk = np.empty((3, G, m * k))
+    one = np.ones((2, k, m))
+    A = s * np.divide(sk, ks, out=one[0], where=nz)
+    B = s * sh * np.divide(sh, hk, out=one[1], where=nz)
+    qx = fr[:, 0] + A * fr[:, 2] + B * fr[:, 4]
+    qy = fr[:, 1] + A * fr[:, 3] + B * fr[:, 5]
+    ty = (1.0 - 2.0 * sh * sh) * fr[:, 3] + sk * fr[:, 5]  # cos = 1 - 2 sin^2
+    w = half * wgl[:, None]  # (k, m)
+    V, f = green_values(qx.ravel(), qy.ravel(), comp, domain, weight=(w * ty).ravel())
+    vals = _node_sum(V.reshape(8 * G, k, m))
+    chk = np.empty((3, G, k * m))
     chk[0] = V[0]
     chk[1] = V[4]
-    np.multiply(f, (half * wgl * density_pieces[pid][:, None]).ravel(), out=chk[2])
-    chk = chk.reshape(3 * G, m, k)
-    absum = np.abs(chk).sum(axis=2)
-    coef = np.abs(chk @ tail_rows.T)  # (3G, m, 2); includes w_m and the half length
-    tail = 2.0 * (coef[..., 0] + coef[..., 1])
-    q = np.empty((m, k, 2))
-    q[..., 0] = qx.reshape(m, k)
-    q[..., 1] = qy.reshape(m, k)
-    return vals, absum, tail, (q, ((comp.weight @ f) * w).reshape(m, k))
+    np.multiply(f, (w * density_pieces[pid]).ravel(), out=chk[2])
+    chk = chk.reshape(3 * G, k, m)
+    absum = _node_sum(np.abs(chk))
+    coef = np.abs(tail_rows @ chk)  # (3G, 2, m); includes w_m and the half length
+    tail = 2.0 * (coef[:, 0] + coef[:, 1])
+    q = np.empty((m, 2, k))
+    q[:, 0] = qx.T
+    q[:, 1] = qy.T
+    fw = ((comp.weight @ f).reshape(k, m) * w).T
+    return vals, absum, tail, (q, fw)
+
+
+def _node_sum(v: Array) -> Array:
+    """``v (C, k, m)`` summed over its nodes (axis 1) in the order of numpy's pairwise sum
+    along a contiguous axis (for ``k`` = 8 and 16: ``((v0 + v1) + (v2 + v3)) + ((v4 + v5) +
+    (v6 + v7))`` with ``v_j + v_{j+8}`` first), so the result is the same as summing the
+    panel-major layout, but over whole rows."""
+    if v.shape[1] == 16:
+        v = v[:, :8] + v[:, 8:]
+    elif v.shape[1] != 8:
+        return np.ascontiguousarray(v.transpose(0, 2, 1)).sum(axis=2)
+    v = v[:, 0::2] + v[:, 1::2]
+    v = v[:, 0::2] + v[:, 1::2]
+    return v[:, 0] + v[:, 1]
