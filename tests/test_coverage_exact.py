@@ -283,7 +283,12 @@ def test_dc_dp_matches_central_differences(config):
             dn = coverage_state(p - e, w, D, mix, jacobian=False).centroids
             fd[:, 2 * k + c] = ((up - dn) / (2 * h)).ravel()
     assert np.isfinite(J).all()
-    assert np.abs(J - fd).max() <= 1e-5 * np.abs(J).max()
+    # Relative to the Jacobian's size, with a floor at the differences' own rounding
+    # noise: centroids carry ~1e-16 of the arena's size (3 m), and dividing by 2h = 2e-6
+    # turns that into ~1e-10.  The floor only matters when every cell's density sits far
+    # from its boundary and |dc/dp| is itself ~1e-9 (a case hypothesis has found).
+    fd_noise = 1e-9
+    assert np.abs(J - fd).max() <= 1e-5 * np.abs(J).max() + fd_noise
 
 
 def test_dc_dp_blocks_vanish_for_non_neighbours():
