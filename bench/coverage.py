@@ -14,12 +14,12 @@ median over ``--repeats`` calls after a warm-up call:
   of the PyPI ``robotarium-python-simulator``, applied to ``3xN`` poses (the same robots,
   random headings) and ``2xN`` unicycle commands.
 
-``exact`` and ``anchor`` are called in turn, so a noisy stretch of a shared machine slows
-both alike; the grid is timed on its own.  Each: three warm-up rounds, then at least
-``--repeats`` timed rounds (more, up to 2000, while each call's times add up to less than
-a second).
+Each method is timed in its own block (calling them in turn would time each with the
+other's data in the caches): three warm-up calls, then at least ``--repeats`` timed calls
+(more, up to 2000, while they add up to less than a second).
 Prints one JSON object ``{"results": [{"n", "gaussians", "exact_median_ms",
-"grid_median_ms", "anchor_median_ms"}, ...]}``; progress goes to stderr.
+"grid_median_ms", "anchor_median_ms", "exact_min_ms", "grid_min_ms", "anchor_min_ms"},
+...]}``; progress goes to stderr.
 
 Usage: ``python bench/coverage.py [--repeats 20] [--seed 0] [--sizes 5,20,50,200]
 [--gaussians 2,10]``.  (The grid at N = 200 takes several seconds per call; the whole run about ten minutes.)
@@ -31,7 +31,6 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -93,33 +92,29 @@ def bench_case(n: int, g: int, repeats: int, seed: int) -> dict:
     def grid() -> None:
         coverage_state(p, w, DOMAIN, mix, method="grid", resolution=0.01)
 
-    exact_times, anchor_times = timed(exact, anchor, repeats=repeats)
-    (grid_times,) = timed(grid, repeats=repeats)
-    return {
-        "n": n,
-        "gaussians": g,
-        "exact_median_ms": median_ms(exact_times),
-        "grid_median_ms": median_ms(grid_times),
-        "anchor_median_ms": median_ms(anchor_times),
+    times = {
+        "exact": timed(exact, repeats),
+        "grid": timed(grid, repeats),
+        "anchor": timed(anchor, repeats),
     }
+    row: dict = {"n": n, "gaussians": g}
+    row.update({f"{k}_median_ms": median_ms(t) for k, t in times.items()})
+    # The fastest call too: on a shared (virtualised) machine the median moves by tens of
+    # percent from run to run, the minimum much less.
+    row.update({f"{k}_min_ms": float(np.min(t) * 1e3) for k, t in times.items()})
+    return row
 
 
-def timed(
-    *calls: Callable[[], None], repeats: int, min_seconds: float = 1.0, warmup: int = 3
-) -> list[list[float]]:
-    """Wall times of each of ``calls``, called in turn (so that a noisy stretch of the
-    machine slows all of them alike): ``warmup`` untimed rounds, then at least ``repeats``
-    timed rounds, and more, up to 2000, while each call's times add up to less than
-    ``min_seconds``."""
+def timed(call, repeats: int, min_seconds: float = 1.0, warmup: int = 3) -> list[float]:
+    """Wall times of at least ``repeats`` calls (and of as many more as fit in
+    ``min_seconds``, up to 2000) after ``warmup`` untimed calls."""
     for _ in range(warmup):
-        for call in calls:
-            call()
-    out: list[list[float]] = [[] for _ in calls]
-    while len(out[0]) < repeats or (min(sum(t) for t in out) < min_seconds and len(out[0]) < 2000):
-        for call, times in zip(calls, out, strict=True):
-            t0 = time.perf_counter()
-            call()
-            times.append(time.perf_counter() - t0)
+        call()
+    out: list[float] = []
+    while len(out) < repeats or (sum(out) < min_seconds and len(out) < 2000):
+        t0 = time.perf_counter()
+        call()
+        out.append(time.perf_counter() - t0)
     return out
 
 

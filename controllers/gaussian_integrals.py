@@ -448,17 +448,20 @@ def integrate_pieces(
     wg = comp.weight
     wq = np.concatenate((wg, wg, wg))[:, None]
     if len(evals) == 1:
-        pid_all, absum_all, tail_all = evals[0][1], evals[0][5], evals[0][6]
+        pid_all, vals_all, tail_all = evals[0][1], evals[0][4], evals[0][5]
     else:
         pid_all = np.concatenate([e[1] for e in evals])
-        absum_all = np.concatenate([e[5] for e in evals], axis=1)
-        tail_all = np.concatenate([e[6] for e in evals], axis=1)
-    # Per piece: its absolute sums.  A cell's scale (below) is at least the scale of any
-    # one of its pieces (its own absolute sum for the quantity; and the sum over components
-    # of the weighted smaller of the L and R absolute sums, or of the density's), so panels
-    # whose tails are below rtol times their piece's scale pass whatever the cells; when all
-    # do (the usual case), the cells' scales are not needed.
-    sums = _sum_by_piece(pid_all, absum_all, P)  # (P, 3G)
+        vals_all = np.concatenate([e[4] for e in evals], axis=1)
+        tail_all = np.concatenate([e[5] for e in evals], axis=1)
+    absum_all = vals_all[8 * G :]
+    # Per piece: its integrals and absolute sums (the integrals are the result if no panel
+    # is refined).  A cell's scale (below) is at least the scale of any one of its pieces
+    # (its own absolute sum for the quantity; and the sum over components of the weighted
+    # smaller of the L and R absolute sums, or of the density's), so panels whose tails are
+    # below rtol times their piece's scale pass whatever the cells; when all do (the usual
+    # case), the cells' scales are not needed.
+    piece_sums = _sum_by_piece(pid_all, vals_all, P)  # (P, 11G)
+    sums = piece_sums[:, 8 * G :]  # (P, 3G)
     sums_t = sums.T
     own_m = np.minimum(sums[:, :G], sums[:, G : 2 * G]) @ wg
     own_f = sums[:, 2 * G :] @ wg
@@ -469,10 +472,9 @@ def integrate_pieces(
     tail_w = tail_all * wq
     eps_w = eps64 * absum_all * wq
     floor = np.maximum(eps_w, atol)
+    first = [(e[0], e[1], e[4], e[6]) for e in evals]
     if (tail_w <= np.maximum(rtol * own.take(pid_all, axis=1), floor)).all():
-        return _collect(
-            pieces, density_pieces, G, [(e[0], e[1], e[4], e[5], e[7]) for e in evals], 0
-        )
+        return _collect(density_pieces, G, first, 0, piece_sums)
     # Cells' scales from the first evaluation.
     inc = np.zeros((n_cells + 1, P))
     cols = np.arange(P)
@@ -497,36 +499,28 @@ def integrate_pieces(
     unconverged = 0
     for depth in range(_MAX_DEPTH + 1):
         refine = []
-        for k, pg, ag, bg, vals, absum, tail, nodes in evals:
+        for k, pg, ag, bg, vals, tail, nodes in evals:
             if depth == 0 and len(evals) == 1:  # the weighted tails and floors from above
                 tw, ew = tail_w, eps_w
             else:
-                tw, ew = tail * wq, eps64 * absum * wq
+                tw, ew = tail * wq, eps64 * vals[8 * G :] * wq
             done = (tw <= np.maximum(piece_tol.take(pg, axis=1), ew)).all(axis=0)
             if done.all():
-                acc.append((k, pg, vals, absum, nodes))
+                acc.append((k, pg, vals, nodes))
                 continue
             bad = ~done
-            acc.append(
-                (k, pg[done], vals[:, done], absum[:, done], (nodes[0][done], nodes[1][done]))
-            )
+            acc.append((k, pg[done], vals[:, done], (nodes[0][done], nodes[1][done])))
             refine.append(
-                (
-                    k,
-                    pg[bad],
-                    ag[bad],
-                    bg[bad],
-                    vals[:, bad],
-                    absum[:, bad],
-                    (nodes[0][bad], nodes[1][bad]),
-                )
+                (k, pg[bad], ag[bad], bg[bad], vals[:, bad], (nodes[0][bad], nodes[1][bad]))
             )
         if not refine:
+            if depth == 0:  # nothing refined: the piece sums from above
+                return _collect(density_pieces, G, first, 0, piece_sums)
             break
         if depth == _MAX_DEPTH or sum(2 * r[1].size for r in refine) > budget:
             # Limits reached: keep these panels' values as they are, and say so.
             unconverged = sum(r[1].size for r in refine)
-            acc += [(k, pg, vals, absum, nodes) for k, pg, _, _, vals, absum, nodes in refine]
+            acc += [(k, pg, vals, nodes) for k, pg, _, _, vals, nodes in refine]
             break
         evals = []
         for k, pg, ag, bg, *_ in refine:
@@ -542,7 +536,9 @@ def integrate_pieces(
                     *_panel_values(pieces, density_pieces, comp, domain, pg2, a2, b2, k),
                 )
             )
-    return _collect(pieces, density_pieces, G, acc, unconverged)
+    pid_acc = np.concatenate([x[1] for x in acc])
+    vals_acc = np.concatenate([x[2] for x in acc], axis=1)
+    return _collect(density_pieces, G, acc, unconverged, _sum_by_piece(pid_acc, vals_acc, P))
 
 
 def _smooth_panels(
@@ -574,29 +570,27 @@ def _smooth_panels(
 
 
 def _collect(
-    pieces: Pieces, density_pieces: NDArray[np.bool_], G: int, acc: list, unconverged: int
+    density_pieces: NDArray[np.bool_],
+    G: int,
+    acc: list,
+    unconverged: int,
+    piece_sums: Array,
 ) -> PieceIntegrals:
-    """Sum the accepted panels of each piece; keep the density nodes per rule."""
-    P = pieces.size
-    if len(acc) == 1:
-        pid, vals, absum = acc[0][1], acc[0][2], acc[0][3]
-    else:
-        pid = np.concatenate([x[1] for x in acc])
-        vals = np.concatenate([x[2] for x in acc], axis=1)
-        absum = np.concatenate([x[3] for x in acc], axis=1)
-    green = _sum_by_piece(pid, np.concatenate((vals, absum[: 2 * G])), P)  # (P, 10 G)
+    """The result from the accepted panels ``acc`` (``(k, piece, values, nodes)`` per rule)
+    and their sums by piece ``piece_sums`` ``(P, 11 G)``; keep the density nodes per rule."""
+    P = piece_sums.shape[0]
     nodes = []
-    for _, pg, _, _, (q, fw) in acc:
+    for _, pg, _, (q, fw) in acc:
         sel = density_pieces[pg]
         if sel.all():
             nodes.append((pg, q, fw))
         elif sel.any():
             nodes.append((pg[sel], q.compress(sel, axis=0), fw.compress(sel, axis=0)))
     return PieceIntegrals(
-        green=green[:, : 8 * G].reshape(P, 8, G),
-        green_abs=green[:, 8 * G :].reshape(P, 2, G),
+        green=piece_sums[:, : 8 * G].reshape(P, 8, G),
+        green_abs=piece_sums[:, 8 * G : 10 * G].reshape(P, 2, G),
         nodes=nodes,
-        panels=int(pid.size),
+        panels=sum(int(x[1].size) for x in acc),
         unconverged=unconverged,
     )
 
@@ -634,10 +628,11 @@ def _panel_values(
     a: Array,
     b: Array,
     k: int = GL_NODES,
-) -> tuple[Array, Array, Array, tuple[Array, Array]]:
-    """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: integrals ``(8 G, m)`` (variant,
-    moment, component); absolute sums and error estimates ``(3 G, m)`` of the checked
-    quantities (L and R masses and densities per component); and the nodes ``(m, 2, k)``
+) -> tuple[Array, Array, tuple[Array, Array]]:
+    """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: ``(11 G, m)``, the
+    integrals in rows ``:8 G`` (variant, moment, component) and the absolute sums of the
+    checked quantities (L and R masses and densities per component) in rows ``8 G:``; the
+    error estimates ``(3 G, m)`` of the checked quantities; and the nodes ``(m, 2, k)``
     (panel, coordinate, node) with the mixture density times the weight ``(m, k)``.
 
     The nodes are laid out node-major, ``(k, m)``, so that the sums over each panel's nodes
@@ -663,20 +658,21 @@ def _panel_values(
     ty = (1.0 - 2.0 * sh * sh) * fr[:, 3] + sk * fr[:, 5]  # cos = 1 - 2 sin^2
     w = half * wgl[:, None]  # (k, m)
     V, f = green_values(qx.ravel(), qy.ravel(), comp, domain, weight=(w * ty).ravel())
-    vals = _node_sum(V.reshape(8 * G, k, m))
+    vals = np.empty((11 * G, m))
+    vals[: 8 * G] = _node_sum(V.reshape(8 * G, k, m))
     chk = np.empty((3, G, k * m))
     chk[0] = V[0]
     chk[1] = V[4]
     np.multiply(f, (w * density_pieces[pid]).ravel(), out=chk[2])
     chk = chk.reshape(3 * G, k, m)
-    absum = _node_sum(np.abs(chk))
+    vals[8 * G :] = _node_sum(np.abs(chk))
     coef = np.abs(tail_rows @ chk)  # (3G, 2, m); includes w_m and the half length
     tail = 2.0 * (coef[:, 0] + coef[:, 1])
     q = np.empty((m, 2, k))
     q[:, 0] = qx.T
     q[:, 1] = qy.T
     fw = ((comp.weight @ f).reshape(k, m) * w).T
-    return vals, absum, tail, (q, fw)
+    return vals, tail, (q, fw)
 
 
 def _node_sum(v: Array) -> Array:
