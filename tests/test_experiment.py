@@ -11,6 +11,7 @@ from robotarium_shim.cli import main
 from robotarium_shim.experiment import run_experiment
 from robotarium_shim.robotarium import Robotarium
 from robotarium_shim.scenario_io import load_scenario
+from tests.paper_acceptance import assert_paper_acceptance
 
 KEYS = {
     "steps",
@@ -108,18 +109,7 @@ def test_paper_scenario_acceptance_on_the_grid_method(tmp_path, seed):
     scenario = load_scenario("paper")
     scenario = replace(scenario, controller=replace(scenario.controller, coverage_method="grid"))
     m = run_experiment(scenario, tmp_path, steps=1000, seed=seed, progress=False).metrics
-    assert m["completed"]
-    assert (
-        m["collisions"] == 0
-        and m["boundary_violations"] == 0
-        and m["actuator_limit_violations"] == 0
-    )
-    assert m["min_pairwise_distance"] >= 0.58
-    assert m["min_zone_margin"] >= -1e-3
-    cost = np.array(m["cost"])
-    assert cost[-200:].mean() < cost[:50].mean()
-    assert all(w >= 0.85 for w in m["within_2sigma"]), m["within_2sigma"]
-    assert all(r <= 0.05 for r in m["final_rmse"]), m["final_rmse"]
+    assert_paper_acceptance(m)
 
 
 def test_show_draws_the_live_view_on_the_robotarium_figure(tmp_path, monkeypatch):

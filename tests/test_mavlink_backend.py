@@ -15,6 +15,7 @@ from robotarium_shim.backends.mavlink_link import LinkOptions, MavlinkError
 from robotarium_shim.experiment import run_experiment
 from robotarium_shim.scenario_io import load_scenario
 from robotarium_shim.sitl_launcher import EmulatorProcesses
+from tests.paper_acceptance import assert_paper_acceptance
 from vehicles.flight_modes import Autopilot
 from vehicles.sitl import SitlFleet, SitlOptions
 
@@ -186,17 +187,7 @@ def test_mixed_team_meets_the_paper_acceptance(tmp_path, seed):
     m = run_experiment(
         load_scenario("paper"), tmp_path, steps=1000, seed=seed, backend="mixed", progress=False
     ).metrics
-    assert m["completed"], m.get("error")
-    assert (
-        m["collisions"] == 0
-        and m["boundary_violations"] == 0
-        and m["actuator_limit_violations"] == 0
-    )
-    assert m["min_pairwise_distance"] >= 0.58 and m["min_zone_margin"] >= -1e-3
-    cost = np.array(m["cost"])
-    assert cost[-200:].mean() < cost[:50].mean()
-    assert all(w >= 0.85 for w in m["within_2sigma"]), m["within_2sigma"]
-    assert all(r <= 0.05 for r in m["final_rmse"]), m["final_rmse"]
+    assert_paper_acceptance(m)
     assert m["lost_robots"] == []
     assert len(list(tmp_path.glob("mavlink-robot*.tlog"))) == 3
 
