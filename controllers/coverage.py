@@ -266,19 +266,37 @@ def shared_boundary_samples(
                 yield i, j, q, ds, shared
 
 
+#: Below this many robots the screen's raster costs more than it saves (results are the
+#: same either way).
 _SCREEN_MIN_ROBOTS = 10
 _SCREEN_RESOLUTION = 1.0 / 128.0  # of the arena's longer side
+#: A robot is "strictly nearer" than the pair when its psi is below the pair's tie level
+#: by more than this relative slack (the pair's own psi agree only up to rounding).
+_TIE_SLACK = 1.0 - 1e-12
+
+
+def _tie_level(q: Array, p: Array, w: Array, i: int, j: int) -> Array:
+    """The pair's weighted squared distance at points ``q`` of its curve (mean of the two)."""
+    d2_pair = weighted_sq_distances(q, p[[i, j]], w[[i, j]])
+    return 0.5 * (d2_pair[:, 0] + d2_pair[:, 1])
 
 
 def _no_nearer_robot(
-    q: Array, p: Array, w: Array, i: int, j: int, others: NDArray[np.int64]
+    q: Array,
+    p: Array,
+    w: Array,
+    i: int,
+    j: int,
+    others: NDArray[np.int64],
+    own: Array | None = None,
 ) -> NDArray[np.bool_]:
-    """True where no robot in ``others`` (besides ``i``, ``j``) is strictly weighted-nearer than the pair."""
+    """True where no robot in ``others`` (besides ``i``, ``j``) is strictly weighted-nearer
+    than the pair (``own``: the pair's :func:`_tie_level` at ``q``, if already known)."""
     others = others[(others != i) & (others != j)]
-    d2_pair = weighted_sq_distances(q, p[[i, j]], w[[i, j]])
-    own = 0.5 * (d2_pair[:, 0] + d2_pair[:, 1])
+    if own is None:
+        own = _tie_level(q, p, w, i, j)
     d2 = weighted_sq_distances(q, p[others], w[others])
-    return np.all(d2 >= own[:, None] * (1.0 - 1e-12), axis=1)
+    return np.all(d2 >= own[:, None] * _TIE_SLACK, axis=1)
 
 
 class _OwnerRaster:
@@ -305,13 +323,12 @@ class _OwnerRaster:
         ny, nx = self._owner.shape
         idx = np.floor((q - self._origin) / self._step).astype(np.int64)
         k = self._owner[np.clip(idx[:, 1], 0, ny - 1), np.clip(idx[:, 0], 0, nx - 1)]
-        d2_pair = weighted_sq_distances(q, p[[i, j]], w[[i, j]])
-        own = 0.5 * (d2_pair[:, 0] + d2_pair[:, 1])
+        own = _tie_level(q, p, w, i, j)
         diff = q - p[k]
         d2_k = np.einsum("ki,ki->k", diff, diff) / (w[k] ** 2)
-        shared = ~((d2_k < own * (1.0 - 1e-12)) & (k != i) & (k != j))
+        shared = ~((d2_k < own * _TIE_SLACK) & (k != i) & (k != j))
         if np.any(shared):
-            shared[shared] = _no_nearer_robot(q[shared], p, w, i, j, self._all)
+            shared[shared] = _no_nearer_robot(q[shared], p, w, i, j, self._all, own=own[shared])
         return shared
 
 
