@@ -22,10 +22,14 @@ __all__ = [
     "PX4_MODES",
     "PX4Main",
     "PX4Sub",
+    "ROVER_MODES",
+    "ROVER_MODE_NAMES",
     "boot_mode",
     "find_ardupilot_mode",
     "find_px4_mode",
+    "find_rover_mode",
     "mode_by_name",
+    "rover_mode_by_name",
     "px4_custom_mode",
     "px4_decode",
 ]
@@ -190,6 +194,53 @@ PX4_MODES: tuple[FlightMode, ...] = (
     FlightMode("OFFBOARD", px4_custom_mode(PX4Main.OFFBOARD), Behaviour.OFFBOARD, True, _PX4_AUTO),
 )
 """PX4 multicopter modes the emulator flies."""
+
+
+_ROVER_MANUAL = _CUSTOM | _MANUAL
+_ROVER_AUTO = _CUSTOM | _GUIDED | _AUTO
+ROVER_MODES: tuple[FlightMode, ...] = (
+    FlightMode("MANUAL", 0, Behaviour.HOLD, True, _ROVER_MANUAL),
+    FlightMode("ACRO", 1, Behaviour.HOLD, True, _ROVER_MANUAL | _STABILIZE),
+    FlightMode("STEERING", 3, Behaviour.HOLD, True, _ROVER_MANUAL | _STABILIZE),
+    FlightMode("HOLD", 4, Behaviour.HOLD, True, _CUSTOM),
+    FlightMode("LOITER", 5, Behaviour.HOLD, True, _ROVER_AUTO),
+    FlightMode("GUIDED", 15, Behaviour.GUIDED, True, _ROVER_AUTO),
+)
+"""ArduPilot Rover modes the rover emulator drives (Rover mode numbers).  Without an RC
+transmitter the manual modes (MANUAL, ACRO, STEERING) see centred sticks: they stop, as
+HOLD and LOITER (already at its spot) do."""
+
+ROVER_MODE_NAMES: dict[int, str] = {
+    0: "MANUAL",
+    1: "ACRO",
+    3: "STEERING",
+    4: "HOLD",
+    5: "LOITER",
+    6: "FOLLOW",
+    7: "SIMPLE",
+    8: "DOCK",
+    9: "CIRCLE",
+    10: "AUTO",
+    11: "RTL",
+    12: "SMART_RTL",
+    15: "GUIDED",
+    16: "INITIALISING",
+}
+"""All ArduPilot Rover mode names by number, for messages about modes not emulated."""
+
+
+def find_rover_mode(number: int) -> FlightMode | None:
+    """The emulated ArduPilot Rover mode with this mode number, if any."""
+    return next((mode for mode in ROVER_MODES if mode.custom_mode == number), None)
+
+
+def rover_mode_by_name(name: str) -> FlightMode:
+    """An emulated Rover mode by name (``"GUIDED"``, ``"HOLD"``, ...)."""
+    for mode in ROVER_MODES:
+        if mode.name == name:
+            return mode
+    known = ", ".join(mode.name for mode in ROVER_MODES)
+    raise ValueError(f"mode name {name!r} is not an emulated Rover mode ({known})")
 
 
 def find_ardupilot_mode(number: int) -> FlightMode | None:

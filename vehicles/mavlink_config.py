@@ -12,8 +12,12 @@ from vehicles.flight_modes import Autopilot
 from vehicles.geo import HomeLocation
 from vehicles.mavlink_params import ParamEncoding, ParamTable, default_specs
 from vehicles.quadrotor import QuadrotorParams
+from vehicles.rover import RoverParams
 
-__all__ = ["MAX_STREAM_RATE_HZ", "StreamRates", "VehicleConfig"]
+__all__ = ["MAX_STREAM_RATE_HZ", "VEHICLE_KINDS", "StreamRates", "VehicleConfig"]
+
+VEHICLE_KINDS = ("copter", "rover")
+"""What an emulated vehicle is: a quadrotor or a skid-steer ground rover."""
 
 MAX_STREAM_RATE_HZ = 200.0
 """Highest stream rate accepted anywhere (simulation Hz)."""
@@ -98,8 +102,21 @@ class VehicleConfig:
     params: Mapping[str, float] | tuple[tuple[str, float], ...] = ()
     manual_control: bool = False
     takeoff_tolerance: float = 0.1
+    vehicle: str = "copter"
+    rover: RoverParams = field(default_factory=RoverParams)
 
     def __post_init__(self) -> None:
+        if self.vehicle not in VEHICLE_KINDS:
+            raise ValueError(
+                f"VehicleConfig.vehicle must be one of {VEHICLE_KINDS}, got {self.vehicle!r}"
+            )
+        if self.vehicle == "rover" and self.autopilot is not Autopilot.ARDUPILOT:
+            raise ValueError(
+                "VehicleConfig.vehicle 'rover' is emulated in the ArduPilot flavour only, "
+                f"got autopilot {self.autopilot.value!r}"
+            )
+        if not isinstance(self.rover, RoverParams):
+            raise ValueError(f"VehicleConfig.rover must be RoverParams, got {self.rover!r}")
         for name in ("system_id", "component_id"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= 255:
@@ -143,7 +160,8 @@ class VehicleConfig:
             if self.autopilot is Autopilot.ARDUPILOT
             else ParamEncoding.BYTEWISE
         )
-        table = ParamTable(default_specs(self.autopilot), encoding, dict(self.params))
+        specs = default_specs(self.autopilot, rover=self.vehicle == "rover")
+        table = ParamTable(specs, encoding, dict(self.params))
         sysid_name = "SYSID_THISMAV" if self.autopilot is Autopilot.ARDUPILOT else "MAV_SYS_ID"
         table.set(sysid_name, float(self.system_id), internal=True)
         return table

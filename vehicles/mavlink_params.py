@@ -21,6 +21,7 @@ from vehicles.flight_modes import Autopilot
 __all__ = [
     "ARDUPILOT_PARAMS",
     "PX4_PARAMS",
+    "ROVER_PARAMS",
     "ParamEncoding",
     "ParamSpec",
     "ParamTable",
@@ -189,8 +190,58 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
 """Parameters of the PX4 flavour."""
 
 
-def default_specs(autopilot: Autopilot) -> tuple[ParamSpec, ...]:
-    """The parameter rows of an autopilot flavour."""
+ROVER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "GUID_TIMEOUT",
+        3.0,
+        ParamType.REAL32,
+        0.1,
+        5.0,
+        description="s without a GUIDED speed/turn target before the rover stops (the real "
+        "Rover firmware has this fixed at 3 s; the emulator makes it settable)",
+    ),
+    ParamSpec(
+        "WP_SPEED",
+        2.0,
+        ParamType.REAL32,
+        0.0,
+        100.0,
+        description="m/s, cap on the speed of a GUIDED velocity target",
+    ),
+    ParamSpec(
+        "SYSID_THISMAV",
+        1.0,
+        ParamType.INT16,
+        1.0,
+        255.0,
+        read_only=True,
+        description="MAVLink system id (set by the emulator configuration)",
+    ),
+    ParamSpec(
+        "ARMING_CHECK",
+        1.0,
+        ParamType.INT32,
+        0.0,
+        float(2**24 - 1),
+        description="pre-arm checks bitmask, 1 = all, 0 = none (no sensor checks are emulated)",
+    ),
+    ParamSpec(
+        "FRAME_CLASS",
+        1.0,
+        ParamType.INT8,
+        1.0,
+        1.0,
+        read_only=True,
+        description="1 = Rover (the only frame emulated)",
+    ),
+)
+"""Parameters of the ArduPilot Rover flavour."""
+
+
+def default_specs(autopilot: Autopilot, rover: bool = False) -> tuple[ParamSpec, ...]:
+    """The parameter rows of an autopilot flavour (``rover``: ArduPilot Rover's)."""
+    if rover:
+        return ROVER_PARAMS
     return ARDUPILOT_PARAMS if autopilot is Autopilot.ARDUPILOT else PX4_PARAMS
 
 

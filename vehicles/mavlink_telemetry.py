@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicles.flight_modes import Autopilot, FlightMode
 from vehicles.geo import HomeLocation
 from vehicles.quadrotor import QuadrotorState
+from vehicles.rover import RoverState
 
 __all__ = [
     "LandedState",
@@ -83,13 +84,15 @@ class TelemetryContext:
 
     autopilot: Autopilot
     time_s: float
-    state: QuadrotorState
+    state: QuadrotorState | RoverState
     mode: FlightMode
     armed: bool
     landed_state: int
     home: HomeLocation
     gravity: float
     fence_breached: bool = False
+    mav_type: int = mavlink2.MAV_TYPE_QUADROTOR
+    """HEARTBEAT ``type``: QUADROTOR, or GROUND_ROVER for the rover."""
 
 
 def _time_boot_ms(time_s: float) -> int:
@@ -108,7 +111,7 @@ def _heartbeat(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
     base_mode = ctx.mode.base_flags | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if ctx.armed else 0)
     status = mavlink2.MAV_STATE_ACTIVE if ctx.armed else mavlink2.MAV_STATE_STANDBY
     return mavlink2.MAVLink_heartbeat_message(
-        mavlink2.MAV_TYPE_QUADROTOR,
+        ctx.mav_type,
         ctx.autopilot.mav_autopilot,
         base_mode,
         ctx.mode.custom_mode,

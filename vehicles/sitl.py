@@ -48,9 +48,11 @@ from typing import Any, TypeVar
 
 from vehicles.flight_modes import Autopilot
 from vehicles.geo import HomeLocation
-from vehicles.mavlink_config import StreamRates, VehicleConfig
+from vehicles.mavlink_config import VEHICLE_KINDS, StreamRates, VehicleConfig
+from vehicles.mavlink_rover import make_vehicle
 from vehicles.mavlink_vehicle import LinkCounters, LinkId, MavlinkVehicle, VehicleSnapshot
 from vehicles.quadrotor import QuadrotorParams
+from vehicles.rover import RoverParams
 
 __all__ = [
     "DEFAULT_BASE_PORT",
@@ -94,6 +96,9 @@ class SitlOptions:
     manual_control: bool = False
     gcs_port: int | None = None
     gcs_host: str = "127.0.0.1"
+    vehicle: str = "copter"
+    rover: RoverParams = field(default_factory=RoverParams)
+    initial_yaw: float = 0.0
 
     def __post_init__(self) -> None:
         def integer(name: str, low: int, high: int) -> int:
@@ -156,6 +161,9 @@ class SitlOptions:
                 stream_rates=self.stream_rates,
                 params=self.params,
                 manual_control=self.manual_control,
+                vehicle=self.vehicle,
+                rover=self.rover,
+                initial_yaw=self.initial_yaw,
             )
             for system_id in self.system_ids
         )
@@ -181,7 +189,7 @@ class SitlVehicle:
         self._period = 1.0 / float(loop_rate_hz)
         self._push_to = push_to
         self._clock = clock
-        self._vehicle = MavlinkVehicle(config)
+        self._vehicle = make_vehicle(config)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._link_up = True
@@ -434,6 +442,7 @@ class SitlFleet:
         return {
             "event": "ready",
             "autopilot": self.options.autopilot.value,
+            "vehicle": self.options.vehicle,
             "speedup": self.options.speedup,
             "vehicles": [
                 {
@@ -481,9 +490,32 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hetcov sitl``."""
     parser = argparse.ArgumentParser(
         prog="hetcov sitl",
-        description="Emulate K MAVLink quadrotors (ArduPilot or PX4 flavour) on UDP ports "
-        "BASE_PORT + system_id - 1; connect with udpout:HOST:PORT.",
+        description="Emulate K MAVLink vehicles, quadrotors (ArduPilot Copter or PX4) or "
+        "skid-steer rovers (ArduPilot Rover), on UDP ports BASE_PORT + system_id - 1; "
+        "connect with udpout:HOST:PORT.",
     )
+    parser.add_argument(
+        "--vehicle",
+        choices=VEHICLE_KINDS,
+        default="copter",
+        help="what to emulate (default copter)",
+    )
+    parser.add_argument(
+        "--initial-yaw", type=float, default=0.0, help="yaw at boot (rad, NED: 0 north, default 0)"
+    )
+    rover = RoverParams()
+    for name, unit in (
+        ("wheel_radius", "m"),
+        ("base_length", "m, between the wheels"),
+        ("max_wheel_speed", "rad/s"),
+        ("max_wheel_accel", "rad/s^2"),
+    ):
+        parser.add_argument(
+            "--" + name.replace("_", "-"),
+            type=float,
+            default=getattr(rover, name),
+            help=f"rover {name.replace('_', ' ')} ({unit}; default {getattr(rover, name):g})",
+        )
     parser.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
     parser.add_argument(
         "--autopilot", choices=[a.value for a in Autopilot], default=Autopilot.ARDUPILOT.value
@@ -545,6 +577,14 @@ def main(argv: list[str] | None = None) -> int:
             manual_control=args.manual_control,
             gcs_port=args.gcs_port,
             gcs_host=args.gcs_host,
+            vehicle=args.vehicle,
+            initial_yaw=args.initial_yaw,
+            rover=RoverParams(
+                wheel_radius=args.wheel_radius,
+                base_length=args.base_length,
+                max_wheel_speed=args.max_wheel_speed,
+                max_wheel_accel=args.max_wheel_accel,
+            ),
         )
     except ValueError as error:
         print(f"hetcov sitl: error: {error}", file=sys.stderr)

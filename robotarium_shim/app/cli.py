@@ -69,8 +69,12 @@ def _run(args: argparse.Namespace) -> int:
     from robotarium_shim.app.scenario_io import load_scenario
 
     scenario = load_scenario(args.scenario)
-    if args.vehicle and args.backend == "sim":
-        print("hetcov: --vehicle needs --backend mavlink or mixed", file=sys.stderr)
+    if (args.vehicle or args.vehicles) and args.backend == "sim":
+        print("hetcov: --vehicle and --vehicles need --backend mavlink or mixed", file=sys.stderr)
+        return 2
+    if args.vehicle and args.vehicles:
+        print("hetcov: --vehicles chooses the emulators hetcov starts; with --vehicle URLs "
+              "each vehicle's HEARTBEAT says what it is", file=sys.stderr)  # fmt: skip
         return 2
     options = {}
     if args.backend != "sim":
@@ -79,6 +83,8 @@ def _run(args: argparse.Namespace) -> int:
             "autopilot": args.autopilot,
             "takeoff_altitude": args.takeoff_altitude,
         }
+        if args.vehicles is not None:
+            options["vehicle_kinds"] = args.vehicles
     for warning in team_fit_warnings(scenario):
         print(f"hetcov: warning: {warning}", file=sys.stderr)
     try:
@@ -162,6 +168,13 @@ def _sitl(args: argparse.Namespace) -> int:
     from vehicles.sitl import main as sitl_main
 
     return int(sitl_main(list(args.sitl_args)))
+
+
+def _vehicle_kinds(text: str) -> list[str]:
+    kinds = [kind.strip() for kind in text.split(",")]
+    if not all(kind in ("rover", "copter") for kind in kinds):
+        raise argparse.ArgumentTypeError(f"expected rover or copter, comma separated, got {text!r}")
+    return kinds
 
 
 def _backend_option(text: str) -> tuple[str, object]:
@@ -338,6 +351,10 @@ def build_parser() -> argparse.ArgumentParser:
         default="ardupilot",
         help="flavour of the emulators hetcov starts (default: ardupilot)",
     )
+    run.add_argument("--vehicles", type=_vehicle_kinds, default=None, metavar="KIND,KIND,...",
+                     help="the emulators hetcov starts, one per flown robot in robot order: rover "
+                     "(ArduPilot Rover) or copter (default for --backend mavlink: ground robots "
+                     "rovers, aerial robots copters; for mixed: copters)")  # fmt: skip
     run.add_argument(
         "--takeoff-altitude", type=float, default=1.0, help="flight altitude (m, default 1.0)"
     )

@@ -364,11 +364,23 @@ def experiment_backend_options(
 ) -> dict[str, Any]:
     """The options a run gives its backend: the user's, plus, for the MAVLink backends,
     tlogs into the output folder, holonomic commands (the controller drives aerial robots
-    as holonomic points) and, for ``mixed``, the scenario's aerial robots flown."""
+    as holonomic points), the emulated rovers' wheels from the scenario's platform and,
+    for ``mavlink``, the scenario's ground robots as rovers and its aerial robots as
+    copters; for ``mixed``, the scenario's aerial robots flown."""
     opts = dict(options or {})
     if backend in ("mavlink", "mixed"):
         opts.setdefault("log_dir", str(out))
         opts.setdefault("unicycle_commands", False)
+        # The emulated rovers get the platform's wheels; the QP knows no acceleration limit,
+        # so theirs lets a wheel reverse from full speed within one control period.
+        p = scenario.platform
+        opts.setdefault("rover", {"wheel_radius": p.wheel_radius, "base_length": p.base_length,
+                                  "max_wheel_speed": p.max_wheel_velocity,
+                                  "max_wheel_accel": 2 * p.max_wheel_velocity / p.time_step})  # fmt: skip
+    if backend == "mavlink" and opts.get("vehicle_kinds") is None:
+        opts["vehicle_kinds"] = [
+            "rover" if r.kind == "ground" else "copter" for r in scenario.robots
+        ]
     if backend == "mixed":
         aerial = [i for i, r in enumerate(scenario.robots) if r.kind == "aerial"]
         if not aerial and "aerial" not in opts:

@@ -7,6 +7,10 @@ origin (where its EKF started, usually its take-off point); :class:`VehicleSpec`
 that origin lies in the arena.  So arena ``(x, y) = origin + (east, north)`` and heading
 ``theta = pi/2 - yaw``; an arena velocity ``(vx, vy)`` is flown as NED ``(vy, vx)``.
 
+A ground rover (HEARTBEAT type MAV_TYPE_GROUND_ROVER) is a unicycle robot: it takes the
+Robotarium's ``[v; w]`` and is driven by forward speed and turn rate, and its heading is
+its own yaw.  A multirotor is holonomic: it takes ``[vx; vy]``.  One team may mix both.
+
 A vehicle whose last HEARTBEAT is older than ``LinkOptions.lost_after`` is *lost*: it is
 reported by :meth:`lost`, its pose stays at its last known position, and the front end
 and controller treat it as a fixed obstacle while the others continue.
@@ -18,7 +22,7 @@ import atexit
 import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -82,11 +86,12 @@ def _parallel(fn, items) -> None:
 
 
 class MavlinkBackend(Backend):
-    """Holonomic robots flown as MAVLink vehicles; :meth:`advance` keeps real time.
+    """Robots that are MAVLink vehicles, multirotors (holonomic) and rovers (unicycles);
+    :meth:`advance` keeps real time.
 
-    Construction connects to every vehicle, detects its autopilot, and takes it off
-    (in parallel); a vehicle that does not come up raises :class:`MavlinkError` after
-    the ones already airborne have been landed.
+    Construction connects to every vehicle, detects its autopilot and kind, takes the
+    multirotors off and arms the rovers in GUIDED (in parallel); a vehicle that does not
+    come up raises :class:`MavlinkError` after the others have been landed or parked.
     """
 
     def __init__(
@@ -117,7 +122,10 @@ class MavlinkBackend(Backend):
                     VehicleLink(spec.url, spec.system_id, log_dir / name, self.options)
                 )
             _parallel(lambda link: link.connect(), self.links)
-            _parallel(lambda link: link.take_off(), self.links)
+            self._kinds = tuple(
+                "unicycle" if link.snapshot().rover else "holonomic" for link in self.links
+            )
+            _parallel(lambda link: link.start(), self.links)
         except BaseException:
             self.close()
             raise
@@ -127,7 +135,8 @@ class MavlinkBackend(Backend):
         atexit.register(self.close)
 
     def kinds(self) -> tuple[str, ...]:
-        return ("holonomic",) * self.number_of_robots
+        """``"unicycle"`` for each rover, ``"holonomic"`` for each multirotor."""
+        return self._kinds
 
     def autopilots(self) -> tuple[str | None, ...]:
         return tuple(link.snapshot().autopilot for link in self.links)
@@ -147,14 +156,17 @@ class MavlinkBackend(Backend):
         return self._last.copy()
 
     def command(self, velocities: Array) -> None:
+        """Column ``k``: ``[v; w]`` for a rover, ``[vx; vy]`` (arena frame) for a multirotor;
+        a non-finite column stops the robot."""
         v = np.asarray(velocities, dtype=np.float64)
-        for k, link in enumerate(self.links):
+        for k, (link, kind) in enumerate(zip(self.links, self._kinds, strict=True)):
             if k in self._lost:
                 continue
-            vx, vy = (
-                (float(v[0, k]), float(v[1, k])) if np.all(np.isfinite(v[:, k])) else (0.0, 0.0)
-            )
-            link.set_velocity(north=vy, east=vx)
+            a, b = (float(v[0, k]), float(v[1, k])) if np.all(np.isfinite(v[:, k])) else (0.0, 0.0)
+            if kind == "unicycle":
+                link.set_drive(a, b)
+            else:
+                link.set_velocity(north=b, east=a)
 
     def advance(self) -> None:
         """Wait out the rest of the control period, then check every vehicle's heartbeat."""
@@ -170,14 +182,15 @@ class MavlinkBackend(Backend):
         return tuple(sorted(self._lost))
 
     def close(self) -> None:
-        """Land every vehicle still with us, wait for each to report disarmed (bounded, see
-        :meth:`VehicleLink.land`), then close the links and logs (idempotent)."""
+        """Land every multirotor and park every rover still with us, wait for each to report
+        disarmed (bounded, see :meth:`VehicleLink.land`), then close the links and logs
+        (idempotent)."""
         if self._closed:
             return
         self._closed = True
         active = [link for k, link in enumerate(self.links) if k not in self._lost]
         try:
-            _parallel(lambda link: link.land(), active)
+            _parallel(lambda link: link.finish(), active)
         except MavlinkError:
             pass
         finally:
@@ -238,7 +251,9 @@ class MixedBackend(Backend):
 
 class UnicycleOnHolonomic(Backend):
     """Lets a Robotarium script that sends unicycle commands ``[v; w]`` drive holonomic
-    vehicles: each keeps a virtual heading, integrated from ``w``, and flies ``v`` along it."""
+    vehicles: each keeps a virtual heading, integrated from ``w``, and flies ``v`` along it.
+    The inner backend's unicycle robots (rovers) take ``[v; w]`` as they are and report
+    their own heading."""
 
     def __init__(self, inner: Backend, initial_headings: Array) -> None:
         self.inner = inner
@@ -246,16 +261,19 @@ class UnicycleOnHolonomic(Backend):
         self.time_step = inner.time_step
         self.headings = np.array(initial_headings, dtype=np.float64)
         self._w = np.zeros(self.number_of_robots)
+        self._virtual = np.array([kind == "holonomic" for kind in inner.kinds()])
 
     def poses(self) -> Array:
         p = self.inner.poses()
-        p[2] = self.headings
+        p[2, self._virtual] = self.headings[self._virtual]
         return p
 
     def command(self, velocities: Array) -> None:
-        v = np.asarray(velocities, dtype=np.float64)
+        v = np.array(velocities, dtype=np.float64)
         self._w = v[1].copy()
-        self.inner.command(np.vstack((v[0] * np.cos(self.headings), v[0] * np.sin(self.headings))))
+        flown = np.vstack((v[0] * np.cos(self.headings), v[0] * np.sin(self.headings)))
+        v[:, self._virtual] = flown[:, self._virtual]
+        self.inner.command(v)
 
     def advance(self) -> None:
         self.inner.advance()
@@ -278,14 +296,21 @@ def flown_backend(
     log_dir: str | Path = ".",
     link_options: LinkOptions | None = None,
     unicycle_commands: bool = True,
+    vehicle_kinds: Sequence[str] | None = None,
+    rover: Mapping[str, float] | None = None,
 ) -> Backend:
     """The robots ``flown`` (team indices) as MAVLink vehicles.
 
     ``vehicles``: one URL (``URL`` or ``URL@X,Y``) per flown robot, in robot order; none:
-    hetcov's emulators are started, one process per vehicle, and stopped with the backend.
-    ``unicycle_commands``: the robots take Robotarium ``[v; w]`` commands, flown along a
-    virtual heading (what a Robotarium script sends); otherwise they are holonomic and take
-    ``[vx; vy]`` (what hetcov's controller sends).
+    hetcov's emulators are started, one process per vehicle, and stopped with the backend:
+    ``vehicle_kinds`` says which are ``"rover"`` (ArduPilot Rover, starting at its robot's
+    heading, with the wheels of ``rover``: ``wheel_radius``, ``base_length``,
+    ``max_wheel_speed``, ``max_wheel_accel``) and which ``"copter"`` (``autopilot``'s
+    flavour; the default for all).  With URLs, each vehicle's HEARTBEAT says what it is.
+    ``unicycle_commands``: the robots take Robotarium ``[v; w]`` commands; the multirotors
+    fly them along a virtual heading (what a Robotarium script sends); otherwise the
+    multirotors are holonomic and take ``[vx; vy]`` (what hetcov's controller sends).
+    Rovers always take ``[v; w]``.
     """
     from robotarium_shim.backends.sitl_launcher import EmulatorProcesses
 
@@ -294,7 +319,17 @@ def flown_backend(
         raise ValueError(
             f"give {len(flown)} vehicle URLs for robots {[i + 1 for i in flown]}, got {len(urls)}"
         )
-    emulators = EmulatorProcesses(len(flown), autopilot) if not urls else None
+    kinds = list(vehicle_kinds) if vehicle_kinds is not None else ["copter"] * len(flown)
+    if len(kinds) != len(flown) or any(kind not in ("rover", "copter") for kind in kinds):
+        raise ValueError(
+            f"vehicle kinds: give 'rover' or 'copter' for each of robots "
+            f"{[i + 1 for i in flown]}, got {list(kinds)!r}"
+        )
+    emulators = None
+    if not urls:
+        headings = [float(initial_poses[2, i]) for i in flown]
+        emulators = EmulatorProcesses(len(flown), autopilot, kinds=kinds, headings=headings,
+                                      rover=rover)  # fmt: skip
     if emulators is not None:
         urls = [VehicleURL(emulators.url(k + 1)) for k in range(len(flown))]
     specs = [
@@ -341,9 +376,12 @@ def mixed_backend(
     link_options: LinkOptions | None = None,
     takeoff_altitude: float | None = None,
     unicycle_commands: bool = True,
+    vehicle_kinds: Sequence[str] | None = None,
+    rover: Mapping[str, float] | None = None,
 ) -> Backend:
     """``backend="mixed"``: the robots listed in ``aerial`` (0-based) flown, the others on
-    the local simulator, in one loop (all of them flown: the ``mavlink`` backend)."""
+    the local simulator, in one loop (all of them flown: the ``mavlink`` backend).
+    ``vehicle_kinds`` and ``rover``: see :func:`flown_backend` (one kind per flown robot)."""
     from robotarium_shim.backends.sim import SimBackend
 
     n = initial_poses.shape[1]
@@ -355,7 +393,7 @@ def mixed_backend(
     ground = [i for i in range(n) if i not in flown]
     options = _link_options(link_options, takeoff_altitude)
     mav = flown_backend(initial_poses, time_step, flown, vehicles, autopilot, log_dir, options,
-                        unicycle_commands)  # fmt: skip
+                        unicycle_commands, vehicle_kinds, rover)  # fmt: skip
     if not ground:
         return mav
     return MixedBackend([(SimBackend(initial_poses[:, ground], time_step), ground), (mav, flown)])

@@ -1,10 +1,13 @@
 """One MAVLink vehicle, as the companion computer of a team sees it (pymavlink, real sockets).
 
 :class:`VehicleLink` connects to an ArduPilot or PX4 vehicle (or hetcov's emulator), tells
-which autopilot it is from its HEARTBEAT, runs the mode / arm / take-off sequence of that
-autopilot, and from then on streams velocity setpoints (SET_POSITION_TARGET_LOCAL_NED,
-velocity-only type mask, MAV_FRAME_LOCAL_NED) from its own thread, so that a slow control
-step never starves the autopilot.  A receive thread keeps the latest LOCAL_POSITION_NED,
+which autopilot and which kind of vehicle it is from its HEARTBEAT, runs the mode / arm /
+take-off sequence of that autopilot, and from then on streams velocity setpoints
+(SET_POSITION_TARGET_LOCAL_NED) from its own thread, so that a slow control step never
+starves the autopilot.  A multirotor gets velocity-only setpoints in MAV_FRAME_LOCAL_NED.
+An ArduPilot Rover (HEARTBEAT type MAV_TYPE_GROUND_ROVER) is put in GUIDED and armed, and
+gets forward speed plus turn rate (MAV_FRAME_BODY_NED, ``vx`` the signed speed, type mask
+0x05E7, as Rover's GUIDED mode documents); each new command is also sent at once.  A receive thread keeps the latest LOCAL_POSITION_NED,
 ATTITUDE, HEARTBEAT and EXTENDED_SYS_STATE.  Every message in and out is written to a
 ``.tlog`` (8-byte big-endian microsecond timestamp, then the raw frame), the format
 MAVProxy and QGroundControl read.
@@ -31,8 +34,10 @@ mavlink = mavutil.mavlink
 ARDUPILOT = "ardupilot"
 PX4 = "px4"
 COPTER_GUIDED, COPTER_LAND = 4, 9
+ROVER_HOLD, ROVER_GUIDED = 4, 15
 PX4_MAIN_OFFBOARD = 6
 VELOCITY_ONLY_MASK = 0b0000_1101_1100_0111  # ignore position, acceleration, yaw, yaw rate
+SPEED_YAW_RATE_MASK = 0b0000_0101_1110_0111  # Rover: use vx, vy and yaw rate, ignore the rest
 
 
 class MavlinkError(BackendError):
@@ -82,6 +87,12 @@ class VehicleState:
     landed_state: int = 0
     position_seen: bool = False
     acks: dict[int, int] = field(default_factory=dict)
+    mav_type: int | None = None  # HEARTBEAT type: MAV_TYPE_GROUND_ROVER, QUADROTOR, ...
+
+    @property
+    def rover(self) -> bool:
+        """Whether the vehicle is a ground rover (driven by speed and turn rate)."""
+        return self.mav_type == mavlink.MAV_TYPE_GROUND_ROVER
 
 
 class TlogWriter:
@@ -124,6 +135,7 @@ class VehicleLink:
         self._state_lock = threading.Lock()
         self._stop = threading.Event()
         self._velocity_ned = (0.0, 0.0, 0.0)
+        self._drive = (0.0, 0.0)  # rover: forward speed (m/s), NED yaw rate (rad/s)
         self._streaming = False
         self._target_down = -options.takeoff_altitude
         try:
@@ -176,6 +188,7 @@ class VehicleLink:
                 s.heartbeat_at = time.monotonic()
                 s.autopilot = PX4 if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 else ARDUPILOT
                 s.custom_mode = msg.custom_mode
+                s.mav_type = msg.type
                 s.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             elif kind == "LOCAL_POSITION_NED":
                 s.north, s.east, s.down = msg.x, msg.y, msg.z
@@ -209,7 +222,9 @@ class VehicleLink:
                     )
                 )
                 next_heartbeat = _next_deadline(next_heartbeat, 1.0, now)
-            if self._streaming and self.target_system is not None:
+            if self._streaming and self.target_system is not None and self.state.rover:
+                self._send_drive()
+            elif self._streaming and self.target_system is not None:
                 vn, ve, vd = self._velocity_ned
                 with self._state_lock:
                     down = self.state.down
@@ -227,7 +242,8 @@ class VehicleLink:
         with self._state_lock:
             s = self.state
             return VehicleState(s.north, s.east, s.down, s.yaw, s.heartbeat_at, s.autopilot,
-                                s.custom_mode, s.armed, s.landed_state, s.position_seen, dict(s.acks))  # fmt: skip
+                                s.custom_mode, s.armed, s.landed_state, s.position_seen, dict(s.acks),
+                                s.mav_type)  # fmt: skip
 
     def heartbeat_age(self) -> float:
         return time.monotonic() - self.snapshot().heartbeat_at
@@ -235,6 +251,20 @@ class VehicleLink:
     def set_velocity(self, north: float, east: float) -> None:
         """The horizontal velocity (m/s, NED) streamed from now on; altitude is held."""
         self._velocity_ned = (float(north), float(east), 0.0)
+
+    def set_drive(self, speed: float, turn_rate: float) -> None:
+        """A rover's forward speed (m/s, negative reverses) and turn rate (rad/s,
+        counter-clockwise positive, as the arena's heading): sent now and streamed."""
+        self._drive = (float(speed), -float(turn_rate))  # NED yaw rate is clockwise
+        if self._streaming and self.target_system is not None:
+            self._send_drive()
+
+    def _send_drive(self) -> None:
+        speed, yaw_rate = self._drive
+        self.send(self.conn.mav.set_position_target_local_ned_encode(
+            0, self.target_system, 1, mavlink.MAV_FRAME_BODY_NED, SPEED_YAW_RATE_MASK,
+            0, 0, 0, speed, 0, 0, 0, 0, 0, 0, yaw_rate,
+        ))  # fmt: skip
 
     # ------------------------------------------------------------------ sequences
 
@@ -271,6 +301,44 @@ class VehicleLink:
                                  (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5)):  # fmt: skip
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate)
         self._wait(lambda s: s.position_seen, self.options.command_timeout, "LOCAL_POSITION_NED")
+
+    def start(self) -> None:
+        """Get ready to move: a rover is put in GUIDED and armed (:meth:`start_driving`), a
+        multirotor takes off (:meth:`take_off`)."""
+        if self.snapshot().rover:
+            self.start_driving()
+        else:
+            self.take_off()
+
+    def finish(self) -> None:
+        """Stop for good: a rover is held and disarmed (:meth:`park`), a multirotor lands."""
+        if self.snapshot().rover:
+            self.park()
+        else:
+            self.land()
+
+    def start_driving(self) -> None:
+        """ArduPilot Rover: GUIDED, arm, then stream zero speed and turn rate."""
+        if self.snapshot().autopilot == PX4:
+            raise MavlinkError(f"{self.url}: PX4 rovers are not supported (ArduPilot Rover is)")
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                     ROVER_GUIDED)  # fmt: skip
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        self._drive = (0.0, 0.0)
+        self._streaming = True
+
+    def park(self) -> None:
+        """Stop streaming, switch to HOLD (the rover brakes) and disarm; best effort."""
+        self._streaming = False
+        if self.target_system is None:
+            return
+        try:
+            self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                         ROVER_HOLD)  # fmt: skip
+            self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self._wait(lambda s: not s.armed, self.options.disarm_timeout, "the disarm")
+        except MavlinkError:
+            pass  # the rover's own setpoint timeout stops it
 
     def take_off(self) -> None:
         """Mode, arm and climb to ``takeoff_altitude``, the way the detected autopilot wants it."""

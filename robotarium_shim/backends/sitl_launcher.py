@@ -8,12 +8,13 @@ JSON "ready" line naming it.
 from __future__ import annotations
 
 import json
+import math
 import select
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from robotarium_shim.backends.base import BackendError
 
@@ -23,7 +24,13 @@ class EmulatorError(BackendError):
 
 
 class EmulatorProcesses:
-    """``count`` emulated vehicles with system ids 1..count (a context manager)."""
+    """``count`` emulated vehicles with system ids 1..count (a context manager).
+
+    ``kinds``: ``"copter"`` (the default; ``autopilot``'s flavour) or ``"rover"`` (always
+    ArduPilot Rover) per vehicle; ``headings``: each vehicle's initial heading in the arena
+    frame (rad, counter-clockwise from east; default: north); ``rover``: the rovers' wheel
+    options (``wheel_radius``, ``base_length``, ``max_wheel_speed``, ``max_wheel_accel``).
+    """
 
     def __init__(
         self,
@@ -32,17 +39,34 @@ class EmulatorProcesses:
         speedup: float = 1.0,
         params: Sequence[str] = (),
         start_timeout: float = 30.0,
+        kinds: Sequence[str] | None = None,
+        headings: Sequence[float] | None = None,
+        rover: Mapping[str, float] | None = None,
     ) -> None:
         if autopilot not in ("ardupilot", "px4"):
             raise ValueError(f"autopilot must be 'ardupilot' or 'px4', got {autopilot!r}")
         self.count = int(count)
         self.autopilot = autopilot
+        self.kinds = tuple(kinds) if kinds is not None else ("copter",) * self.count
+        headings = tuple(headings) if headings is not None else (math.pi / 2,) * self.count
+        if len(self.kinds) != self.count or len(headings) != self.count:
+            raise ValueError(f"give one kind and one heading for each of {self.count} vehicles")
+        wheels = []
+        for name, value in (rover or {}).items():
+            wheels += ["--" + name.replace("_", "-"), repr(float(value))]
         self.procs: dict[int, subprocess.Popen] = {}
         self.ports: dict[int, int] = {}
         try:
-            for sid in range(1, self.count + 1):
+            for sid, kind, heading in zip(
+                range(1, self.count + 1), self.kinds, headings, strict=True
+            ):
+                flavour = "ardupilot" if kind == "rover" else autopilot
+                yaw = math.remainder(math.pi / 2 - heading, 2 * math.pi)  # NED yaw from north
                 cmd = [sys.executable, "-m", "vehicles.sitl", "--count", "1", "--first-id", str(sid),
-                       "--base-port", "0", "--autopilot", autopilot, "--speedup", str(speedup)]  # fmt: skip
+                       "--base-port", "0", "--autopilot", flavour, "--speedup", str(speedup),
+                       "--vehicle", kind, "--initial-yaw", repr(yaw)]  # fmt: skip
+                if kind == "rover":
+                    cmd += wheels
                 for p in params:
                     cmd += ["--param", p]
                 self.procs[sid] = subprocess.Popen(
