@@ -112,7 +112,7 @@ class MavlinkRover(MavlinkVehicle):
             self.counters.setpoints_ignored += 1
             self._text(
                 mavlink2.MAV_SEVERITY_INFO,
-                "Ignoring SET_POSITION_TARGET_LOCAL_NED: acceleration must be ignored",
+                "Setpoint ignored: acceleration must be ignored",
             )
             return
         setpoint = parse_rover_setpoint(message, self._state.yaw, self._params.get("WP_SPEED"), now)

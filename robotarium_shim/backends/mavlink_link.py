@@ -56,13 +56,16 @@ class LinkOptions:
     disarm_timeout: float = 5.0  # after touchdown, for the vehicle to report disarmed
     setpoint_rate: float = 20.0  # velocity setpoints per second (>= 10)
     lost_after: float = 2.0  # a vehicle whose last HEARTBEAT is older is lost
+    # The stream sends zero velocity (a copter holds, a rover stops) while the latest
+    # command is older than this: a stalled control loop does not leave a stale velocity on.
+    command_stale_after: float = 0.25
     altitude_gain: float = 1.0  # vertical speed per metre of altitude error
     max_climb: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("heartbeat_timeout", "command_timeout", "takeoff_altitude", "takeoff_timeout",
                      "land_timeout", "disarm_timeout", "lost_after", "altitude_gain",
-                     "max_climb"):  # fmt: skip
+                     "max_climb", "command_stale_after"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"LinkOptions.{name} must be positive, got {value!r}")
@@ -136,6 +139,7 @@ class VehicleLink:
         self._stop = threading.Event()
         self._velocity_ned = (0.0, 0.0, 0.0)
         self._drive = (0.0, 0.0)  # rover: forward speed (m/s), NED yaw rate (rad/s)
+        self._commanded_at = math.inf  # monotonic time of the latest command (inf: none yet)
         self._streaming = False
         self._target_down = -options.takeoff_altitude
         try:
@@ -222,10 +226,11 @@ class VehicleLink:
                     )
                 )
                 next_heartbeat = _next_deadline(next_heartbeat, 1.0, now)
+            stale = now - self._commanded_at > self.options.command_stale_after
             if self._streaming and self.target_system is not None and self.state.rover:
-                self._send_drive()
+                self._send_drive(stop=stale)
             elif self._streaming and self.target_system is not None:
-                vn, ve, vd = self._velocity_ned
+                vn, ve, vd = (0.0, 0.0, 0.0) if stale else self._velocity_ned
                 with self._state_lock:
                     down = self.state.down
                 o = self.options
@@ -251,16 +256,18 @@ class VehicleLink:
     def set_velocity(self, north: float, east: float) -> None:
         """The horizontal velocity (m/s, NED) streamed from now on; altitude is held."""
         self._velocity_ned = (float(north), float(east), 0.0)
+        self._commanded_at = time.monotonic()
 
     def set_drive(self, speed: float, turn_rate: float) -> None:
         """A rover's forward speed (m/s, negative reverses) and turn rate (rad/s,
         counter-clockwise positive, as the arena's heading): sent now and streamed."""
         self._drive = (float(speed), -float(turn_rate))  # NED yaw rate is clockwise
+        self._commanded_at = time.monotonic()
         if self._streaming and self.target_system is not None:
             self._send_drive()
 
-    def _send_drive(self) -> None:
-        speed, yaw_rate = self._drive
+    def _send_drive(self, stop: bool = False) -> None:
+        speed, yaw_rate = (0.0, 0.0) if stop else self._drive
         self.send(self.conn.mav.set_position_target_local_ned_encode(
             0, self.target_system, 1, mavlink.MAV_FRAME_BODY_NED, SPEED_YAW_RATE_MASK,
             0, 0, 0, speed, 0, 0, 0, 0, 0, 0, yaw_rate,
@@ -297,7 +304,9 @@ class VehicleLink:
     def connect(self) -> None:
         """Wait for the vehicle's HEARTBEAT and ask for the telemetry the backend needs."""
         self._wait(lambda s: s.autopilot is not None, self.options.heartbeat_timeout, "a HEARTBEAT")
-        for message_id, rate in ((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 30), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 30),
+        pose_rate = 50 if self.snapshot().rover else 30  # a rover's heading turns fast
+        for message_id, rate in ((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, pose_rate),
+                                 (mavlink.MAVLINK_MSG_ID_ATTITUDE, pose_rate),
                                  (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5)):  # fmt: skip
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate)
         self._wait(lambda s: s.position_seen, self.options.command_timeout, "LOCAL_POSITION_NED")
