@@ -32,6 +32,9 @@ import numpy as np
 from robotarium_shim.backends.base import Array, Backend
 from robotarium_shim.backends.mavlink_link import LinkOptions, MavlinkError, VehicleLink
 
+EMULATED_GUID_TIMEOUT = 0.3
+"""GUID_TIMEOUT (s) of the ArduPilot emulators a backend starts itself."""
+
 
 @dataclass(frozen=True)
 class VehicleURL:
@@ -328,8 +331,10 @@ def flown_backend(
     emulators = None
     if not urls:
         headings = [float(initial_poses[2, i]) for i in flown]
+        # A short setpoint timeout: an emulated vehicle stops 0.3 s after the last setpoint
+        # (the stream sends 20 or more a second), even when the controller's process stalls.
         emulators = EmulatorProcesses(len(flown), autopilot, kinds=kinds, headings=headings,
-                                      rover=rover)  # fmt: skip
+                                      rover=rover, guided_timeout=EMULATED_GUID_TIMEOUT)  # fmt: skip
     if emulators is not None:
         urls = [VehicleURL(emulators.url(k + 1)) for k in range(len(flown))]
     specs = [

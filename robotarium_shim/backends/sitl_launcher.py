@@ -29,7 +29,9 @@ class EmulatorProcesses:
     ``kinds``: ``"copter"`` (the default; ``autopilot``'s flavour) or ``"rover"`` (always
     ArduPilot Rover) per vehicle; ``headings``: each vehicle's initial heading in the arena
     frame (rad, counter-clockwise from east; default: north); ``rover``: the rovers' wheel
-    options (``wheel_radius``, ``base_length``, ``max_wheel_speed``, ``max_wheel_accel``).
+    options (``wheel_radius``, ``base_length``, ``max_wheel_speed``, ``max_wheel_accel``);
+    ``guided_timeout``: GUID_TIMEOUT (s) of the ArduPilot-flavoured vehicles (default: the
+    emulator's 3 s).
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class EmulatorProcesses:
         kinds: Sequence[str] | None = None,
         headings: Sequence[float] | None = None,
         rover: Mapping[str, float] | None = None,
+        guided_timeout: float | None = None,
     ) -> None:
         if autopilot not in ("ardupilot", "px4"):
             raise ValueError(f"autopilot must be 'ardupilot' or 'px4', got {autopilot!r}")
@@ -67,6 +70,8 @@ class EmulatorProcesses:
                        "--vehicle", kind, "--initial-yaw", repr(yaw)]  # fmt: skip
                 if kind == "rover":
                     cmd += wheels
+                if flavour == "ardupilot" and guided_timeout is not None:
+                    cmd += ["--param", f"GUID_TIMEOUT={guided_timeout!r}"]
                 for p in params:
                     cmd += ["--param", p]
                 self.procs[sid] = subprocess.Popen(
