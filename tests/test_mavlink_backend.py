@@ -56,6 +56,7 @@ def test_three_vehicles_take_off_track_velocity_and_land(tmp_path, autopilot):
 
             def fly(steps):
                 for _ in range(steps):
+                    backend.poses()  # the front end's call order: poses, command, advance
                     backend.command(command)
                     backend.advance()
                 return backend.poses()[:2], time.monotonic()
@@ -166,6 +167,7 @@ def test_a_lost_vehicle_is_reported_frozen_and_the_others_continue(tmp_path):
             fleet.kill(2)
             before = backend.poses()
             for _ in range(60):
+                backend.poses()
                 backend.command(np.array([[0.0, 0.2, 0.0], [0.2, 0.2, 0.2]]))
                 backend.advance()
             assert backend.lost() == (1,)

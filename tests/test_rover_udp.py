@@ -137,6 +137,7 @@ def test_the_backend_drives_a_rover_with_v_and_w_and_parks_it(tmp_path):
             v, w = 0.1, 0.5
             steps = 45
             for _ in range(steps):
+                backend.poses()  # the front end's call order: poses, command, advance
                 backend.command(np.array([[v], [w]]))
                 backend.advance()
             pose = backend.poses()[:, 0]
@@ -223,3 +224,25 @@ def test_a_rover_killed_mid_run_is_a_frozen_obstacle_and_reported(tmp_path):
     held = trajectory["poses"][-50:, 1]  # robot 2's last poses: where it was last seen
     assert np.ptp(held, axis=0).max() == 0.0
     assert (trajectory["commands"][-50:, 1] == 0.0).all()
+
+
+def test_a_command_computed_from_stale_poses_is_not_driven(tmp_path):
+    """A control step that took longer than LinkOptions.command_stale_after: the rover holds."""
+    options = LinkOptions(lost_after=1.5, command_stale_after=0.2)
+    with rover_fleet(rover=RoverParams(max_wheel_accel=1000.0)) as fleet:
+        spec = VehicleSpec(fleet.endpoint(1), (0.0, 0.0), 1, "robot1")
+        backend = MavlinkBackend([spec], log_dir=tmp_path, options=options)
+        try:
+            backend.poses()
+            backend.command(np.array([[0.1], [0.0]]))
+            backend.advance()
+            wait_for(lambda: fleet.vehicle(1).snapshot().state.speed > 0.09, "the rover driving")
+            backend.poses()
+            time.sleep(0.3)  # a slow control step; meanwhile the stream stops the rover
+            wait_for(lambda: fleet.vehicle(1).snapshot().state.speed == 0.0, "the rover stopped")
+            backend.command(np.array([[0.1], [0.0]]))  # computed from the poses 0.3 s ago
+            time.sleep(0.15)  # within command_stale_after of the command: it would drive it
+            assert fleet.vehicle(1).snapshot().state.speed == 0.0
+            backend.advance()
+        finally:
+            backend.close()

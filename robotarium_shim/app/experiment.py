@@ -37,6 +37,7 @@ from controllers.tracker import CoverageTracker, measurement_model, zone_from_co
 from robotarium_shim.app.atomic import replacing
 from robotarium_shim.app.progress import Progress
 from robotarium_shim.app.scenario_io import write_scenario
+from robotarium_shim.backends.base import BackendError
 from robotarium_shim.backends.registry import create_backend
 from robotarium_shim.rps.robotarium import Robotarium
 from vehicles.targets import VirtualTargets, world_streams
@@ -311,7 +312,10 @@ def run_experiment(
                 points = controller.sensor_points(poses)
                 measurements = targets.measure(sensor_rng, points, sensing)
                 t0 = time.perf_counter()
-                out_k = controller.step(poses, measurements, inactive=r.backend.lost())
+                lost = r.backend.lost()
+                if len(lost) == n:
+                    raise BackendError(f"step {k}: every robot's vehicle is lost ({n} of {n})")
+                out_k = controller.step(poses, measurements, inactive=lost)
                 step_time = time.perf_counter() - t0
                 r.set_velocities(np.arange(n), out_k.commands.T)
                 r.step()

@@ -117,6 +117,7 @@ class MavlinkBackend(Backend):
         log_dir = Path(log_dir)
         self.links: list[VehicleLink] = []
         self._lost: dict[int, float] = {}
+        self._suspect: dict[int, float] = {}  # robot -> when its heartbeat was first found old
         self._closed = False
         try:
             for k, spec in enumerate(self.specs):
@@ -134,6 +135,7 @@ class MavlinkBackend(Backend):
             raise
         self._last = np.zeros((3, self.number_of_robots))
         self._last[:] = self._read()
+        self._poses_at = time.monotonic()
         self._next_tick = time.monotonic() + self.time_step
         atexit.register(self.close)
 
@@ -153,6 +155,7 @@ class MavlinkBackend(Backend):
         return out
 
     def poses(self) -> Array:
+        self._poses_at = time.monotonic()
         now = self._read()
         active = [k for k in range(self.number_of_robots) if k not in self._lost]
         self._last[:, active] = now[:, active]
@@ -160,8 +163,12 @@ class MavlinkBackend(Backend):
 
     def command(self, velocities: Array) -> None:
         """Column ``k``: ``[v; w]`` for a rover, ``[vx; vy]`` (arena frame) for a multirotor;
-        a non-finite column stops the robot."""
+        a non-finite column stops the robot.  Commands that come more than
+        ``command_stale_after`` after the last :meth:`poses` were computed for where the
+        robots were, not where they are: every robot holds instead."""
         v = np.asarray(velocities, dtype=np.float64)
+        if time.monotonic() - self._poses_at > self.options.command_stale_after:
+            v = np.zeros_like(v)
         for k, (link, kind) in enumerate(zip(self.links, self._kinds, strict=True)):
             if k in self._lost:
                 continue
@@ -172,14 +179,22 @@ class MavlinkBackend(Backend):
                 link.set_velocity(north=b, east=a)
 
     def advance(self) -> None:
-        """Wait out the rest of the control period, then check every vehicle's heartbeat."""
+        """Wait out the rest of the control period, then check every vehicle's heartbeat: one
+        older than ``lost_after`` at checks ``lost_confirm`` apart is lost, and is told to
+        hold in case it still listens."""
         now = time.monotonic()
         if now < self._next_tick:
             time.sleep(self._next_tick - now)
-        self._next_tick = max(self._next_tick + self.time_step, time.monotonic())
+        now = time.monotonic()
+        self._next_tick = max(self._next_tick + self.time_step, now)
         for k, link in enumerate(self.links):
-            if k not in self._lost and link.heartbeat_age() > self.options.lost_after:
-                self._lost[k] = time.monotonic()
+            if k in self._lost:
+                continue
+            if link.heartbeat_age() <= self.options.lost_after:
+                self._suspect.pop(k, None)
+            elif now - self._suspect.setdefault(k, now) >= self.options.lost_confirm:
+                self._lost[k] = now
+                link.hold()
 
     def lost(self) -> tuple[int, ...]:
         return tuple(sorted(self._lost))

@@ -59,13 +59,17 @@ class LinkOptions:
     # The stream sends zero velocity (a copter holds, a rover stops) while the latest
     # command is older than this: a stalled control loop does not leave a stale velocity on.
     command_stale_after: float = 0.25
+    # A vehicle is lost once its heartbeat has been older than lost_after at checks this far
+    # apart: a check made while the receive thread was held up (a starved process still has
+    # the heartbeat in its socket) does not count.
+    lost_confirm: float = 0.5
     altitude_gain: float = 1.0  # vertical speed per metre of altitude error
     max_climb: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("heartbeat_timeout", "command_timeout", "takeoff_altitude", "takeoff_timeout",
                      "land_timeout", "disarm_timeout", "lost_after", "altitude_gain",
-                     "max_climb", "command_stale_after"):  # fmt: skip
+                     "max_climb", "command_stale_after", "lost_confirm"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"LinkOptions.{name} must be positive, got {value!r}")
@@ -257,6 +261,11 @@ class VehicleLink:
         """The horizontal velocity (m/s, NED) streamed from now on; altitude is held."""
         self._velocity_ned = (float(north), float(east), 0.0)
         self._commanded_at = time.monotonic()
+
+    def hold(self) -> None:
+        """Zero velocity from now on: a copter holds, a rover stops."""
+        self.set_velocity(0.0, 0.0)
+        self.set_drive(0.0, 0.0)
 
     def set_drive(self, speed: float, turn_rate: float) -> None:
         """A rover's forward speed (m/s, negative reverses) and turn rate (rad/s,
