@@ -234,3 +234,33 @@ def test_disarm_and_leaving_guided_stop_the_rover():
     assert gcs.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == ACCEPTED
     gcs.run(0.5)
     assert gcs.rover.state.speed == 0.0 and not gcs.rover.armed
+
+
+# ---------------------------------------------------------------- what a run asks for
+
+
+def test_a_mavlink_run_drives_the_ground_robots_as_rovers_with_the_scenarios_wheels(tmp_path):
+    from robotarium_shim.app.experiment import experiment_backend_options
+    from robotarium_shim.app.scenario_io import load_scenario
+
+    scenario = load_scenario("paper")
+    opts = experiment_backend_options(scenario, "mavlink", tmp_path, {})
+    assert opts["vehicle_kinds"] == ["rover", "rover", "copter", "copter", "copter"]
+    p = scenario.platform
+    wheels = RoverParams(**opts["rover"])  # what the emulated rovers are built with
+    assert (wheels.wheel_radius, wheels.base_length) == (p.wheel_radius, p.base_length)
+    assert wheels.max_speed == pytest.approx(p.max_linear_velocity)  # the QP's wheel rows
+    given = experiment_backend_options(
+        scenario, "mavlink", tmp_path, {"vehicle_kinds": ["copter"] * 5}
+    )
+    assert given["vehicle_kinds"] == ["copter"] * 5
+
+
+def test_cli_vehicles_option_is_checked(capsys):
+    from robotarium_shim.app.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["run", "--backend", "mavlink", "--vehicles", "rover,tank"])
+    assert "expected rover or copter" in capsys.readouterr().err
+    assert main(["run", "--vehicles", "rover,rover,copter,copter,copter"]) == 2
+    assert "--backend mavlink or mixed" in capsys.readouterr().err
