@@ -56,6 +56,7 @@ from vehicles.mavlink_telemetry import (
     statustext_messages,
 )
 from vehicles.quadrotor import QuadrotorCommand, QuadrotorModel, QuadrotorState, VerticalMode
+from vehicles.rover import RoverState
 
 __all__ = [
     "DEFAULT_LINK",
@@ -142,7 +143,7 @@ class VehicleSnapshot:
 
     system_id: int
     time_s: float
-    state: QuadrotorState
+    state: QuadrotorState | RoverState
     mode: str
     custom_mode: int
     armed: bool

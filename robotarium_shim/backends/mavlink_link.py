@@ -7,7 +7,8 @@ take-off sequence of that autopilot, and from then on streams velocity setpoints
 starves the autopilot.  A multirotor gets velocity-only setpoints in MAV_FRAME_LOCAL_NED.
 An ArduPilot Rover (HEARTBEAT type MAV_TYPE_GROUND_ROVER) is put in GUIDED and armed, and
 gets forward speed plus turn rate (MAV_FRAME_BODY_NED, ``vx`` the signed speed, type mask
-0x05E7, as Rover's GUIDED mode documents); each new command is also sent at once.  A receive thread keeps the latest LOCAL_POSITION_NED,
+0x05E7, as Rover's GUIDED mode documents).  Each new command is also sent at once, and a
+command older than ``command_stale_after`` is streamed as zero velocity.  A receive thread keeps the latest LOCAL_POSITION_NED,
 ATTITUDE, HEARTBEAT and EXTENDED_SYS_STATE.  Every message in and out is written to a
 ``.tlog`` (8-byte big-endian microsecond timestamp, then the raw frame), the format
 MAVProxy and QGroundControl read.
@@ -230,22 +231,32 @@ class VehicleLink:
                     )
                 )
                 next_heartbeat = _next_deadline(next_heartbeat, 1.0, now)
-            stale = now - self._commanded_at > self.options.command_stale_after
-            if self._streaming and self.target_system is not None and self.state.rover:
-                self._send_drive(stop=stale)
-            elif self._streaming and self.target_system is not None:
-                vn, ve, vd = (0.0, 0.0, 0.0) if stale else self._velocity_ned
-                with self._state_lock:
-                    down = self.state.down
-                o = self.options
-                vd = max(
-                    -o.max_climb,
-                    min(o.max_climb, vd + o.altitude_gain * (self._target_down - down)),
+            if self._streaming:
+                self._send_setpoint(
+                    stop=now - self._commanded_at > self.options.command_stale_after
                 )
-                self.send(self.conn.mav.set_position_target_local_ned_encode(
-                    0, self.target_system, 1, mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY_MASK,
-                    0, 0, 0, vn, ve, vd, 0, 0, 0, 0, 0,
-                ))  # fmt: skip
+
+    def _send_setpoint(self, stop: bool = False) -> None:
+        """One setpoint of the latest command (``stop``: zero velocity): speed and turn rate
+        for a rover, a horizontal velocity with altitude hold for a multirotor."""
+        if self.target_system is None:
+            return
+        with self._state_lock:
+            rover, down = self.state.rover, self.state.down
+        if rover:
+            speed, yaw_rate = (0.0, 0.0) if stop else self._drive
+            self.send(self.conn.mav.set_position_target_local_ned_encode(
+                0, self.target_system, 1, mavlink.MAV_FRAME_BODY_NED, SPEED_YAW_RATE_MASK,
+                0, 0, 0, speed, 0, 0, 0, 0, 0, 0, yaw_rate,
+            ))  # fmt: skip
+            return
+        vn, ve, vd = (0.0, 0.0, 0.0) if stop else self._velocity_ned
+        o = self.options
+        vd = max(-o.max_climb, min(o.max_climb, vd + o.altitude_gain * (self._target_down - down)))
+        self.send(self.conn.mav.set_position_target_local_ned_encode(
+            0, self.target_system, 1, mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY_MASK,
+            0, 0, 0, vn, ve, vd, 0, 0, 0, 0, 0,
+        ))  # fmt: skip
 
     def snapshot(self) -> VehicleState:
         with self._state_lock:
@@ -258,29 +269,27 @@ class VehicleLink:
         return time.monotonic() - self.snapshot().heartbeat_at
 
     def set_velocity(self, north: float, east: float) -> None:
-        """The horizontal velocity (m/s, NED) streamed from now on; altitude is held."""
+        """A multirotor's horizontal velocity (m/s, NED), altitude held: sent now (once
+        streaming) and streamed."""
         self._velocity_ned = (float(north), float(east), 0.0)
         self._commanded_at = time.monotonic()
-
-    def hold(self) -> None:
-        """Zero velocity from now on: a copter holds, a rover stops."""
-        self.set_velocity(0.0, 0.0)
-        self.set_drive(0.0, 0.0)
+        if self._streaming:
+            self._send_setpoint()
 
     def set_drive(self, speed: float, turn_rate: float) -> None:
         """A rover's forward speed (m/s, negative reverses) and turn rate (rad/s,
         counter-clockwise positive, as the arena's heading): sent now and streamed."""
         self._drive = (float(speed), -float(turn_rate))  # NED yaw rate is clockwise
         self._commanded_at = time.monotonic()
-        if self._streaming and self.target_system is not None:
-            self._send_drive()
+        if self._streaming:
+            self._send_setpoint()
 
-    def _send_drive(self, stop: bool = False) -> None:
-        speed, yaw_rate = (0.0, 0.0) if stop else self._drive
-        self.send(self.conn.mav.set_position_target_local_ned_encode(
-            0, self.target_system, 1, mavlink.MAV_FRAME_BODY_NED, SPEED_YAW_RATE_MASK,
-            0, 0, 0, speed, 0, 0, 0, 0, 0, 0, yaw_rate,
-        ))  # fmt: skip
+    def hold(self) -> None:
+        """Zero velocity from now on: a multirotor holds, a rover stops."""
+        self._velocity_ned, self._drive = (0.0, 0.0, 0.0), (0.0, 0.0)
+        self._commanded_at = time.monotonic()
+        if self._streaming:
+            self._send_setpoint()
 
     # ------------------------------------------------------------------ sequences
 
