@@ -16,11 +16,10 @@ Everything here is pure: randomness only through a passed-in
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import block_diag
 
 Array = NDArray[np.float64]
 
@@ -199,8 +198,11 @@ class KalmanFilterBank:
       ``sqrt(|x-[:2] - p_i|^2 + tr P-[:2,:2])``; an upper bound on the typical
       distance, so it overstates R (an underconfident filter).
 
-    The covariance update is in Joseph form and symmetrised, so ``P`` stays
-    symmetric positive definite.
+    All of one target's measurements of a step are fused at once in information form
+    (:func:`information_update`: every robot shares ``H`` and ``M_R``, so the sums over the
+    robots in range collapse to one 4x4 update); ``P`` stays symmetric positive definite.
+    :func:`joseph_update` (the stacked-measurement Joseph form) is the reference it is
+    tested against.
 
     :meth:`correct` checks every measurement: its target and robot must be ``int``
     indices in range and its ``z`` must have one entry per row of ``H`` (else
@@ -279,7 +281,7 @@ class KalmanFilterBank:
         n_robots = self.model.n_robots
         if sensors.shape != (n_robots, 2):
             raise ValueError(f"sensors must have shape ({n_robots}, 2), got {sensors.shape}")
-        by_target: dict[int, list[Measurement]] = {}
+        by_target: dict[int, list[tuple[int, Array, float | None]]] = {}
         rejected = 0
         for m in measurements:
             n = _index(m.target, "target", self.n_targets)
@@ -293,34 +295,39 @@ class KalmanFilterBank:
                     f"sensors: position of robot {i} (measuring target {n}) is not finite: "
                     f"{sensors[i].tolist()}"
                 )
-            by_target.setdefault(n, []).append(replace(m, target=n, robot=i, z=z))
+            by_target.setdefault(n, []).append((i, z, m.distance))
         self.rejected_measurements += rejected
-        H1 = self.model.H
+        model = self.model
         for n, ms in by_target.items():
             est = self.estimates[n]
-            ms = sorted(ms, key=lambda m: m.robot)
-            dist = self._noise_distances(sensors, est, ms)
-            H = np.vstack([H1] * len(ms))
-            R = block_diag(
-                *[self.model.covariance(m.robot, d) for m, d in zip(ms, dist, strict=True)]
-            )
-            z = np.concatenate([np.asarray(m.z, dtype=np.float64) for m in ms])
-            est.x, est.P = joseph_update(est.x, est.P, z, H, R)
-            est.measured_by = tuple(m.robot for m in ms)
+            ms.sort(key=lambda m: m[0])
+            robots = np.array([m[0] for m in ms], dtype=np.int64)
+            dist = self._noise_distances(sensors, est, n, robots, [m[2] for m in ms])
+            # R_i = c_i M_R (43): c_i = eta_i max(d_i, d_min)
+            scales = model.eta[robots] * np.maximum(dist, model.min_distance)
+            z = np.array([m[1] for m in ms])
+            est.x, est.P = information_update(est.x, est.P, z, scales, model.H, model.M_R)
+            est.measured_by = tuple(robots.tolist())
 
     def _noise_distances(
-        self, sensors: Array, est: TargetEstimate, ms: Sequence[Measurement]
+        self,
+        sensors: Array,
+        est: TargetEstimate,
+        target: int,
+        robots: NDArray[np.int64],
+        reported: Sequence[float | None],
     ) -> Array:
-        """The distance ``d`` in R (43) for each of one target's measurements."""
+        """The distance ``d`` in R (43) for each of one target's measurements (by ``robots``,
+        with the ranges their sensors ``reported``)."""
         if self.distance_mode == "reported":
-            missing = [m.robot for m in ms if m.distance is None]
+            missing = [int(i) for i, d in zip(robots, reported, strict=True) if d is None]
             if missing:
                 raise ValueError(
-                    f"distance_mode 'reported': the measurements of target {ms[0].target} by "
+                    f"distance_mode 'reported': the measurements of target {target} by "
                     f"robots {missing} carry no distance"
                 )
-            return np.array([float(m.distance) for m in ms])  # type: ignore[arg-type]
-        dist = np.linalg.norm(sensors[[m.robot for m in ms]] - est.x[:2], axis=1)
+            return np.array(reported, dtype=np.float64)
+        dist = np.linalg.norm(sensors[robots] - est.x[:2], axis=1)
         if self.distance_mode == "rms":
             dist = np.sqrt(dist * dist + est.P[0, 0] + est.P[1, 1])
         return dist
@@ -375,3 +382,31 @@ def joseph_update(x: Array, P: Array, z: Array, H: Array, R: Array) -> tuple[Arr
     I_KH = np.eye(P.shape[0]) - K @ H
     P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
     return x_new, 0.5 * (P_new + P_new.T)
+
+
+def information_update(
+    x: Array, P: Array, z: Array, scales: Array, H: Array, M_R: Array
+) -> tuple[Array, Array]:
+    """Kalman correction with ``k`` measurements ``z`` ``(k, rows)`` of one state, each
+    ``z_i = H x + v_i``, ``v_i ~ N(0, c_i M_R)`` independent (``scales`` = ``c_i``), in
+    information form:
+
+    ``P+^-1 = P-^-1 + sum_i H^T R_i^-1 H = P-^-1 + (sum_i 1/c_i) H^T M_R^-1 H`` and
+    ``x+ = x- + P+ sum_i H^T R_i^-1 (z_i - H x-)``,
+
+    the same posterior as the update with the stacked ``H`` and block-diagonal ``R``
+    (:func:`joseph_update`), in O(k) instead of O(k^3).  ``P+`` is formed from the Cholesky
+    factor of the information matrix and symmetrised, so it stays symmetric positive
+    definite.
+    """
+    Ht_Minv = np.linalg.solve(M_R, H).T  # H^T M_R^-1 (M_R symmetric)
+    inv_c = 1.0 / np.asarray(scales, dtype=np.float64)
+    eye = np.eye(P.shape[0])
+    Lp = np.linalg.cholesky(P)
+    P_inv = np.linalg.solve(Lp.T, np.linalg.solve(Lp, eye))
+    Y = P_inv + inv_c.sum() * (Ht_Minv @ H)
+    Ly = np.linalg.cholesky(0.5 * (Y + Y.T))
+    P_new = np.linalg.solve(Ly.T, np.linalg.solve(Ly, eye))
+    P_new = 0.5 * (P_new + P_new.T)
+    innovation = inv_c @ (np.asarray(z, dtype=np.float64) - x @ H.T)  # sum_i (z_i - H x) / c_i
+    return x + P_new @ (Ht_Minv @ innovation), P_new

@@ -12,6 +12,8 @@ from controllers.tracking import (
     Measurement,
     MeasurementModel,
     coordinated_turn,
+    information_update,
+    joseph_update,
 )
 
 
@@ -313,3 +315,30 @@ def test_bad_sensor_positions_raise_naming_the_field():
     with pytest.raises(ValueError, match="sensors: position of robot 1"):
         bank.correct(sensors, [m])
     bank.correct(sensors, [Measurement(0, 0, np.zeros(4))])  # robot 1 not measuring: fine
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    k=st.integers(1, 40),
+    log_scale=st.floats(-5.0, 1.0),
+    rows=st.sampled_from([4, 2]),
+)
+def test_information_form_equals_stacked_joseph_update(seed, k, log_scale, rows):
+    """The O(k) information-form correction is the stacked O(k^3) Joseph update (with H = I
+    as in the paper, and with a position-only H whose sums do not reach every state)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((4, 4))
+    P = (A @ A.T + 0.1 * np.eye(4)) * 10.0**log_scale
+    x = rng.standard_normal(4)
+    H = np.eye(4)[:rows]
+    M_R = np.diag([10.0, 10.0, 1.0, 1.0])[:rows, :rows]
+    scales = 10.0 ** rng.uniform(-3.0, 0.0, k)
+    z = x[:rows] + rng.standard_normal((k, rows))
+    x1, P1 = information_update(x, P, z, scales, H, M_R)
+    R = np.kron(np.diag(scales), M_R)
+    x2, P2 = joseph_update(x, P, z.ravel(), np.vstack([H] * k), R)
+    np.testing.assert_allclose(x1, x2, rtol=1e-8, atol=1e-9 * np.abs(x2).max())
+    np.testing.assert_allclose(P1, P2, rtol=1e-7, atol=1e-9 * np.abs(P2).max())
+    np.testing.assert_array_equal(P1, P1.T)
+    assert np.linalg.eigvalsh(P1).min() > 0
