@@ -7,6 +7,13 @@ values:
 * :class:`OsqpPattern` -- OSQP, set up once per pattern, updated in place and
   warm-started; solved to a loose tolerance and polished, and only if polishing fails
   continued to the tight tolerance.  The control loop's solver.
+* :class:`PiqpPattern` -- PIQP, a sparse proximal interior-point method, set up once per
+  pattern and updated in place.  For large teams: with many rows binding (a dense swarm,
+  every robot at its wheel limits and many pairs at their distance) OSQP's ADMM needs
+  hundreds to thousands of iterations and its polish often fails (measured on 200 robots:
+  10-70 ms a solve, 3.1e-2 from the exact solution at its loose tolerance), while PIQP
+  takes 17-19 iterations whatever binds (5-8 ms, 2e-6 from Clarabel's solution at tight
+  tolerances).  ``solver="auto"`` picks it from ``PIQP_FROM`` robots on.
 * :class:`CvxoptPattern` -- cvxopt's interior-point QP at tight tolerances.  For where
   OSQP is not installed: the Robotarium provides numpy, scipy, cvxopt and matplotlib,
   so an exported submission uses this one.
@@ -14,6 +21,7 @@ values:
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,6 +103,68 @@ class OsqpPattern:
         )
 
 
+def _csc_layout(rows, cols, m: int, n_var: int):
+    """The CSC structure of a COO pattern and the permutation from COO order to CSC order."""
+    import scipy.sparse as sp
+
+    marker = sp.csc_matrix(
+        (np.arange(1, rows.size + 1, dtype=np.float64), (rows, cols)), shape=(m, n_var)
+    )
+    return (marker.data - 1).astype(np.int64), marker.indices, marker.indptr
+
+
+class PiqpPattern:
+    """One PIQP problem for one sparsity pattern (``min 1/2 x^T P x + q^T x, lo <= A x <= hi``).
+
+    Rows with both bounds infinite are written as ``0 . x`` in ``[-1, 1]`` (same pattern, no
+    effect), which PIQP would otherwise zero itself and warn about on stdout.
+    """
+
+    #: PIQP's tolerances: an interior-point method reaches them in a few more iterations.
+    EPS_ABS = 1e-9
+    EPS_REL = 1e-10
+
+    def __init__(self, rows, cols, n_var: int, P_diag: Array, eps: float) -> None:
+        import piqp  # imported here so that the other back ends never need PIQP
+
+        self._piqp = piqp
+        self.rows, self.cols, self.n_var = np.asarray(rows), np.asarray(cols), int(n_var)
+        self.P_diag = np.asarray(P_diag, dtype=np.float64)
+        self.solver = None
+        self.layout = None
+        self.setups = 0
+
+    def solve(self, vals: Array, lo: Array, hi: Array, q: Array) -> QPResult:
+        import scipy.sparse as sp
+
+        piqp = self._piqp
+        m = int(lo.size)
+        free = ~np.isfinite(lo) & ~np.isfinite(hi)
+        if free.any():
+            vals = np.where(free[self.rows], 0.0, vals)
+            lo = np.where(free, -1.0, lo)
+            hi = np.where(free, 1.0, hi)
+        if self.layout is None:
+            self.layout = _csc_layout(self.rows, self.cols, m, self.n_var)
+        perm, indices, indptr = self.layout
+        A = sp.csc_matrix((vals[perm], indices, indptr), shape=(m, self.n_var))
+        if self.solver is None:
+            self.solver = piqp.SparseSolver()
+            st = self.solver.settings
+            st.verbose = False
+            st.eps_abs, st.eps_rel = self.EPS_ABS, self.EPS_REL
+            self.solver.setup(sp.diags(self.P_diag, format="csc"), q, None, None, A, lo, hi)
+            self.setups += 1
+        else:
+            self.solver.update(c=q, G=A, h_l=lo, h_u=hi)
+        status = self.solver.solve()
+        x = np.array(self.solver.result.x, dtype=np.float64)
+        finite = bool(np.all(np.isfinite(x)))
+        solved = finite and status == piqp.PIQP_SOLVED
+        inaccurate = finite and status == piqp.PIQP_MAX_ITER_REACHED
+        return QPResult(x if finite else None, solved, inaccurate, str(status).split(".")[-1])
+
+
 class CvxoptPattern:
     """The same problem solved by cvxopt (dense matrices: meant for small teams)."""
 
@@ -141,9 +211,25 @@ class CvxoptPattern:
 
 
 def make_pattern_solver(kind: str, rows, cols, n_var: int, P_diag: Array, eps: float):
-    """The back end named ``kind`` (``"osqp"`` or ``"cvxopt"``) for one pattern."""
+    """The back end named ``kind`` (``"osqp"``, ``"piqp"`` or ``"cvxopt"``) for one pattern."""
     if kind == "osqp":
         return OsqpPattern(rows, cols, n_var, P_diag, eps)
+    if kind == "piqp":
+        return PiqpPattern(rows, cols, n_var, P_diag, eps)
     if kind == "cvxopt":
         return CvxoptPattern(rows, cols, n_var, P_diag, eps)
-    raise ValueError(f"solver must be 'osqp' or 'cvxopt', got {kind!r}")
+    raise ValueError(f"solver must be 'osqp', 'piqp' or 'cvxopt', got {kind!r}")
+
+
+#: Team size from which ``solver="auto"`` uses PIQP (see the module docstring).
+PIQP_FROM = 50
+
+
+def resolve_solver(kind: str, n_robots: int) -> str:
+    """``kind``, with ``"auto"`` resolved: PIQP from ``PIQP_FROM`` robots on if it is
+    installed, else OSQP."""
+    if kind != "auto":
+        return kind
+    if n_robots >= PIQP_FROM and importlib.util.find_spec("piqp") is not None:
+        return "piqp"
+    return "osqp"

@@ -49,7 +49,7 @@ from controllers.barrier_functions import (
     UnicycleLimits,
     Zone,
 )
-from controllers.qp_solvers import QPResult, make_pattern_solver
+from controllers.qp_solvers import QPResult, make_pattern_solver, resolve_solver
 from controllers.unicycle import TIME_STEP, projection_points, si_to_uni, uni_to_si
 
 __all__ = [
@@ -73,6 +73,11 @@ __all__ = [
 Array = NDArray[np.float64]
 
 _KDTREE_FROM = 40
+#: From this many robots an OSQP filter keeps only the pairs within ``near`` in its QP (the
+#: working set, grown by constraint generation); OSQP's iterations grow with the rows.  A
+#: PIQP filter keeps every pair within the cutoff: its iterations barely grow with the rows,
+#: and one solve a step is cheaper than re-solving after a missed pair (measured on 200
+#: robots: 7.7 ms median a call with all pairs, 14.6 ms with the working set).
 _WORKING_SET_FROM = 100
 _MAX_ROUNDS = 4
 _NO_SLACK = 1e-9
@@ -136,8 +141,10 @@ class SafetyFilter:
         pair: the pairwise barrier (safe distance, class-K, cutoff).
         eps: OSQP absolute and relative tolerance when polishing does not succeed (the
             solver first runs to 1e-3 and polishes, which is exact when it succeeds).
-        solver: ``"osqp"`` (default) or ``"cvxopt"`` (for environments without OSQP, such
-            as the Robotarium's; dense, for small teams).
+        solver: ``"osqp"`` (default), ``"piqp"`` (large teams: see
+            :mod:`controllers.qp_solvers`), ``"auto"`` (OSQP below ``PIQP_FROM`` = 50 robots,
+            PIQP from there on) or ``"cvxopt"`` (for environments without OSQP, such as the
+            Robotarium's; dense, for small teams).
         relax_weight: penalty on the squared slacks of the relaxed problem, whose cost is
             ``|u - u_nom|^2 + relax_weight |s|^2`` (rows are normalised, so a slack is a
             velocity in m/s).
@@ -165,9 +172,10 @@ class SafetyFilter:
         dt: float | None = None,
         solver: str = "osqp",
     ) -> None:
-        if solver not in ("osqp", "cvxopt"):
-            raise ValueError(f"solver must be 'osqp' or 'cvxopt', got {solver!r}")
-        self.solver = solver
+        if solver not in ("osqp", "piqp", "cvxopt", "auto"):
+            raise ValueError(f"solver must be 'osqp', 'piqp', 'cvxopt' or 'auto', got {solver!r}")
+        self.solver = resolve_solver(solver, len(zones))
+        self._working_set = len(zones) >= _WORKING_SET_FROM and self.solver == "osqp"
         if dt is not None and not dt > 0:
             raise ValueError(f"dt must be positive or None, got {dt!r}")
         self.dt = None if dt is None else float(dt)
@@ -287,7 +295,7 @@ class SafetyFilter:
         """A pattern holding every *required* pair: all candidates for small teams; for large
         teams the working set -- candidates closer than ``near`` plus the pinned ones (pairs
         an earlier solution would have violated).  Re-used while it still holds them."""
-        if self.n < _WORKING_SET_FROM or self.cutoff is None:
+        if not self._working_set or self.cutoff is None:
             required = candidates
         else:
             d2 = np.sum((points[candidates[:, 0]] - points[candidates[:, 1]]) ** 2, axis=1)
@@ -301,7 +309,7 @@ class SafetyFilter:
         if self.cutoff is None:
             extra = required
         else:
-            band = self.near if self.n >= _WORKING_SET_FROM else self.cutoff
+            band = self.near if self._working_set else self.cutoff
             extra = self.pairs_within(points, band + self.hysteresis)
         pairs = np.unique(np.vstack((required, extra)), axis=0) if required.size else extra
         self._pattern = self._make_pattern(pairs)
@@ -330,7 +338,7 @@ class SafetyFilter:
         self, points: Array, u: Array, candidates: NDArray[np.int64], pat: _Pattern
     ):
         """Candidate pairs left out of the pattern whose rows ``u`` violates."""
-        if self.n < _WORKING_SET_FROM or candidates.size == 0:
+        if not self._working_set or candidates.size == 0:
             return candidates[:0]
         out = candidates[~np.isin(self._keys(candidates), pat.keys)]
         if out.size == 0:
@@ -535,10 +543,18 @@ def _row_values(pat: _Pattern, vals: Array, u: Array) -> Array:
 
 
 def _group(items: list[tuple[object, int]]) -> list[tuple[object, NDArray[np.int64]]]:
-    """Group robot indices by the (identical) object they share, in first-seen order."""
-    order: dict[int, tuple[object, list[int]]] = {}
+    """Group robot indices by the zone or limit they share, in first-seen order: equal
+    (frozen, hashable) objects form one group even when each robot has its own instance,
+    so a team of N robots with one kind of limit costs one vectorised row evaluation, not
+    N; unhashable objects group by identity."""
+    order: dict[object, tuple[object, list[int]]] = {}
     for obj, i in items:
-        order.setdefault(id(obj), (obj, []))[1].append(i)
+        try:
+            key: object = (type(obj), obj)
+            hash(key)
+        except TypeError:
+            key = id(obj)
+        order.setdefault(key, (obj, []))[1].append(i)
     return [(obj, np.array(idx, dtype=np.int64)) for obj, idx in order.values()]
 
 
