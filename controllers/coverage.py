@@ -70,6 +70,8 @@ class CoverageState:
             (None when computed with ``jacobian=False``).
         method: the integration method used.
         geometry: the exact cell boundary pieces (``method="exact"``; None for the grid).
+        previous_centroids: ``(N,2)`` centroids of the same cells under the ``previous``
+            density, when one was given (for dc/dt (38)); else None.
     """
 
     masses: Array
@@ -80,6 +82,7 @@ class CoverageState:
     neighbors: frozenset[tuple[int, int]] | None
     method: str
     geometry: CellGeometry | None = None
+    previous_centroids: Array | None = None
 
 
 def coverage_state(
@@ -92,6 +95,8 @@ def coverage_state(
     boundary_spacing: float | None = None,
     mass_floor: float = DEFAULT_MASS_FLOOR,
     jacobian: bool = True,
+    geometry: CellGeometry | None = None,
+    previous: Density | None = None,
 ) -> CoverageState:
     """Coverage state of robots at ``positions`` with weights ``f_pc(r_i)``.
 
@@ -110,6 +115,17 @@ def coverage_state(
         mass_floor: regulariser ``eps`` of the centroids (see module doc).
         jacobian: compute ``dc_dp`` and ``neighbors`` (False: both None, for callers
             that need only the centroids, such as dc/dt).
+        geometry: ``method="exact"``: the cells of these same ``positions``, ``weights``
+            and ``domain`` from an earlier call (its :attr:`CoverageState.geometry`), so
+            that a second density over the same cells -- the previous step's, for dc/dt
+            (38) -- needs no second cell construction.  The cells depend on the positions,
+            weights and domain only, so the result is the same as without it (it is not
+            checked against them: pass only the geometry of the same inputs).
+        previous: another density (the previous step's), whose centroids on these same
+            cells are returned as ``previous_centroids`` -- what dc/dt (38) needs -- from the
+            same cell construction and, for many components, the same panels
+            (:mod:`controllers.coverage_exact`).  With ``method="exact"`` it must be a
+            GaussianMixture.
 
     Raises:
         ValueError: bad shapes or values, naming the field; in particular two robots
@@ -146,7 +162,12 @@ def coverage_state(
                 "method='exact' supports (a light robot's tiny cell would get a cost with "
                 "no correct digits)"
             )
-        ex = exact_coverage(p, w, d, density, float(mass_floor), jacobian)
+        if previous is not None and not isinstance(previous, GaussianMixture):
+            raise ValueError(
+                "previous must be a GaussianMixture for method='exact', got "
+                f"{type(previous).__name__}"
+            )
+        ex = exact_coverage(p, w, d, density, float(mass_floor), jacobian, geometry, previous)
         return _finite(
             CoverageState(
                 masses=ex.masses,
@@ -157,6 +178,7 @@ def coverage_state(
                 neighbors=ex.geometry.neighbors if jacobian else None,
                 method=method,
                 geometry=ex.geometry,
+                previous_centroids=ex.previous_centroids,
             )
         )
     if not (np.isfinite(resolution) and resolution > 0):
@@ -167,9 +189,15 @@ def coverage_state(
 
     with np.errstate(all="ignore"):  # anything non-finite is reported by _finite
         masses, moments, cost = grid_integrals(p, w, d, density, resolution)
+        before = None
+        if previous is not None:
+            m_prev, q_prev, _ = grid_integrals(p, w, d, previous, resolution)
+            before = (q_prev + mass_floor * p) / (m_prev + mass_floor)[:, None]
         if not jacobian:
             centroids = (moments + mass_floor * p) / (masses + mass_floor)[:, None]
-            return _finite(CoverageState(masses, moments, centroids, cost, None, None, method))
+            return _finite(
+                CoverageState(masses, moments, centroids, cost, None, None, method, None, before)
+            )
         dm_dp, dQ_dp, neighbors = sampled_boundary_derivatives(p, w, d, density, spacing)
         centroids, dc_dp = regularised_centroids(p, masses, moments, dm_dp, dQ_dp, mass_floor)
     return _finite(
@@ -181,11 +209,12 @@ def coverage_state(
             dc_dp=dc_dp,
             neighbors=neighbors,
             method=method,
+            previous_centroids=before,
         )
     )
 
 
-_CHECKED_FIELDS = ("masses", "first_moments", "centroids", "cost", "dc_dp")
+_CHECKED_FIELDS = ("masses", "first_moments", "centroids", "cost", "dc_dp", "previous_centroids")
 
 
 def _finite(state: CoverageState) -> CoverageState:
@@ -196,6 +225,8 @@ def _finite(state: CoverageState) -> CoverageState:
     total = state.masses.sum() + state.first_moments.sum() + state.centroids.sum() + state.cost
     if state.dc_dp is not None:
         total += state.dc_dp.sum()
+    if state.previous_centroids is not None:
+        total += state.previous_centroids.sum()
     if np.isfinite(total):
         return state
     bad = []

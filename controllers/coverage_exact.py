@@ -45,10 +45,13 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
 
 from controllers.cells import CLOSURE_RTOL, CellGeometry, all_pairs_geometry, geometry_of_valid
+from controllers.component_screening import needed_components
 from controllers.density import GaussianMixture
 from controllers.gaussian_integrals import (
+    GREEN,
     Components,
     PieceIntegrals,
     Pieces,
@@ -75,6 +78,11 @@ MAX_WEIGHT_RATIO = 1e6
 #: twice -- move the sum by a sizeable fraction of the density near that piece (robots
 #: 1e-13 m apart, before the ties were written without cancellation: 0.5 of the total).
 MASS_RTOL = 1e-7
+#: From this many mixture components, components a cell provably does not need are skipped
+#: (:mod:`controllers.component_screening`); the paper's two targets are integrated whole.
+SCREEN_FROM = 3
+#: Cells x pieces below which the incidence product is dense (above: sparse).
+_DENSE_INCIDENCE = 40_000
 
 
 class CoverageNumericsError(RuntimeError):
@@ -90,6 +98,7 @@ class ExactResult(NamedTuple):
     geometry: CellGeometry
     panels: int
     unconverged_panels: int
+    previous_centroids: Array | None = None
 
 
 def exact_coverage(
@@ -100,8 +109,10 @@ def exact_coverage(
     mass_floor: float,
     jacobian: bool,
     geometry: CellGeometry | None = None,
+    previous: GaussianMixture | None = None,
 ) -> ExactResult:
-    """Coverage quantities on the exact cells (inputs already validated).
+    """Coverage quantities on the exact cells (inputs already validated); with ``previous``,
+    also the centroids of the same cells under that density (for dc/dt (38)).
 
     The masses are checked (module docstring); on failure with pruned candidates the cells
     are recomputed from all pairs, and if the check still fails
@@ -109,10 +120,10 @@ def exact_coverage(
     """
     geo = geometry_of_valid(p, w, d) if geometry is None else geometry
     comp = components(mixture, d)
-    out = _on_cells(p, w, d, comp, geo, mass_floor, jacobian)
+    out = _on_cells(p, w, d, mixture, comp, geo, mass_floor, jacobian, previous)
     if isinstance(out, str) and geo.pruned:
         geo = all_pairs_geometry(p, w, d)
-        out = _on_cells(p, w, d, comp, geo, mass_floor, jacobian)
+        out = _on_cells(p, w, d, mixture, comp, geo, mass_floor, jacobian, previous)
     if isinstance(out, str):
         raise CoverageNumericsError(
             f"exact coverage self-check failed for {p.shape[0]} robots "
@@ -125,10 +136,12 @@ def _on_cells(
     p: Array,
     w: Array,
     d: Domain,
+    mixture: GaussianMixture,
     comp: Components,
     geo: CellGeometry,
     mass_floor: float,
     jacobian: bool,
+    previous: GaussianMixture | None = None,
 ) -> ExactResult | str:
     """:func:`exact_coverage` on the cells ``geo``, or what its self-check found wrong."""
     n = p.shape[0]
@@ -167,39 +180,45 @@ def _on_cells(
     # ~ (error / eps) times its distance to the robot, so 1e-12 eps is far below anything
     # visible; every cell heavier than that gets its integrals to near machine precision.
     atol = 1e-12 * min(mass_floor, 1e-2)
-    res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
     G = comp.size
-    # Per cell, component and variant: the signed sums and the absolute sums of its pieces,
-    # via the signed incidence matrix (cells x pieces).
-    inc = np.zeros((n + 1, P))
-    cols = np.arange(P)
-    inc[plus, cols] = 1.0
-    inc[minus, cols] = -1.0
-    cell = (inc[:n] @ res.green.reshape(P, 8 * G)).reshape(n, 2, 4, G)
-    absm = (np.abs(inc[:n]) @ res.green_abs.reshape(P, 2 * G)).reshape(n, 2, G)
-    use_r = absm[:, 1] < absm[:, 0]  # (N, G): the better-conditioned variant
-    vals = np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)  # (4, N, G)
-    wg = comp.weight
-    m0, qx, qy, m2 = (
-        vals[0],
-        vals[1],
-        vals[2],
-        vals[3],
-    )  # (N, G): mass, first and second moments about mu
-    masses = m0 @ wg
+    prev_comp = None if previous is None else components(previous, d)
+    need = None
+    if G >= SCREEN_FROM:
+        need = needed_components(p, w, geo, mixture)[:, mixture.weights > 0]
+        paired = prev_comp is not None and _pairs_with(mixture, previous)
+        if paired:  # one integration for both densities: the cells need either's components
+            need |= needed_components(p, w, geo, previous)
+        if need.all():
+            need = None
+    res_prev = None
+    if need is None and prev_comp is not None and _pairs_with(mixture, previous):
+        res, res_prev = _integrate_paired(pieces, plus, minus, n, dens, mixture, previous, d, atol)
+    elif need is None:
+        res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
+    else:
+        res, res_prev = _integrate_screened(
+            pieces, plus, minus, dens, mixture, geo, d, atol, need, previous if paired else None
+        )
+    vals = _cell_values(res, plus, minus, n, need)
+    masses, moments, cost = _moments(vals, comp, p, w)
     problem = _self_check(masses, geo, comp, d)
     if problem is not None:
         return problem
-    mux, muy = comp.mu[:, 0], comp.mu[:, 1]
-    moments = np.empty((n, 2))
-    moments[:, 0] = (m0 * mux + qx) @ wg
-    moments[:, 1] = (m0 * muy + qy) @ wg
-    dx = mux - p[:, 0, None]  # (N, G): mu - p_i
-    dy = muy - p[:, 1, None]
-    second = m2 + 2.0 * (dx * qx + dy * qy) + (dx * dx + dy * dy) * m0
-    cost = float(((second @ wg) / (w * w)).sum())
     denom = masses + mass_floor
     centroids = (moments + mass_floor * p) / denom[:, None]
+    previous_centroids = None
+    if prev_comp is not None:
+        if res_prev is None:  # not screened (or not pairable): the previous density alone
+            none = np.zeros(P, dtype=bool)
+            res_prev = integrate_pieces(pieces, plus, minus, n, none, prev_comp, d, atol=atol)
+            vals_prev = _cell_values(res_prev, plus, minus, n, None)
+        else:
+            vals_prev = _cell_values(res_prev, plus, minus, n, need)
+        m_prev, q_prev, _ = _moments(vals_prev, prev_comp, p, w)
+        problem = _self_check(m_prev, geo, prev_comp, d)
+        if problem is not None:
+            return f"previous density: {problem}"
+        previous_centroids = (q_prev + mass_floor * p) / (m_prev + mass_floor)[:, None]
     dc_dp = None
     if jacobian:
         dc_dp = _jacobian(p, w, geo, res, centroids, denom, mass_floor)
@@ -212,7 +231,186 @@ def _on_cells(
         geometry=geo,
         panels=res.panels,
         unconverged_panels=res.unconverged,
+        previous_centroids=previous_centroids,
     )
+
+
+def _integrate_paired(
+    pieces: Pieces,
+    plus: NDArray[np.int64],
+    minus: NDArray[np.int64],
+    n: int,
+    dens: NDArray[np.bool_],
+    mixture: GaussianMixture,
+    previous: GaussianMixture,
+    d: Domain,
+    atol: float,
+) -> tuple[PieceIntegrals, PieceIntegrals]:
+    """Both densities in one :func:`integrate_pieces` call (the unscreened path of
+    :func:`_integrate_screened` with ``previous``): the previous components with weight 0 in
+    the call, so the panels are refined for the current density and its density nodes are
+    the current one's."""
+    G = mixture.weights.size
+    both = GaussianMixture(
+        np.concatenate((mixture.means, previous.means)),
+        np.concatenate((mixture.covariances, previous.covariances)),
+        np.concatenate((mixture.weights, previous.weights)),
+    )
+    comp = components(both, d)
+    comp = comp._replace(weight=np.concatenate((comp.weight[:G], np.zeros(G))))
+    res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
+    current = PieceIntegrals(
+        res.green[:, :, :G], res.green_abs[:, :, :G], res.nodes, res.panels, res.unconverged
+    )
+    before = PieceIntegrals(
+        res.green[:, :, G:], res.green_abs[:, :, G:], [], res.panels, res.unconverged
+    )
+    return current, before
+
+
+def _pairs_with(mixture: GaussianMixture, previous: GaussianMixture) -> bool:
+    """Whether component g of ``previous`` can share component g's integration (the same
+    number of components, all of positive weight: one target each, one step apart)."""
+    return (
+        previous.weights.size == mixture.weights.size
+        and bool((mixture.weights > 0).all())
+        and bool((previous.weights > 0).all())
+    )
+
+
+def _cell_values(
+    res: PieceIntegrals,
+    plus: NDArray[np.int64],
+    minus: NDArray[np.int64],
+    n: int,
+    need: NDArray[np.bool_] | None,
+) -> Array:
+    """Per cell and component, mass and first and second moments about the component's mean
+    ``(4, N, G)``, each from the better-conditioned variant (L or R), summed over the cell's
+    pieces (a cell's partial sums of a component it does not need are dropped)."""
+    P, _, G = res.green.shape
+    cell = _by_cell(plus, minus, res.green.reshape(P, 8 * G), n, -1.0).reshape(n, 2, 4, G)
+    absm = _by_cell(plus, minus, res.green_abs.reshape(P, 2 * G), n, 1.0).reshape(n, 2, G)
+    if need is not None:
+        cell *= need[:, None, None, :]
+        absm *= need[:, None, :]
+    use_r = absm[:, 1] < absm[:, 0]  # (N, G): the better-conditioned variant
+    return np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)
+
+
+def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, Array, float]:
+    """Masses (22) ``(N,)``, first moments ``(N, 2)`` and the cost (17) from the per-component
+    cell values of :func:`_cell_values`."""
+    wg = comp.weight
+    m0, qx, qy, m2 = vals[0], vals[1], vals[2], vals[3]  # (N, G), moments about mu
+    masses = m0 @ wg
+    mux, muy = comp.mu[:, 0], comp.mu[:, 1]
+    moments = np.empty((p.shape[0], 2))
+    moments[:, 0] = (m0 * mux + qx) @ wg
+    moments[:, 1] = (m0 * muy + qy) @ wg
+    dx = mux - p[:, 0, None]  # (N, G): mu - p_i
+    dy = muy - p[:, 1, None]
+    second = m2 + 2.0 * (dx * qx + dy * qy) + (dx * dx + dy * dy) * m0
+    return masses, moments, float(((second @ wg) / (w * w)).sum())
+
+
+def _integrate_screened(
+    pieces: Pieces,
+    plus: NDArray[np.int64],
+    minus: NDArray[np.int64],
+    dens: NDArray[np.bool_],
+    mixture: GaussianMixture,
+    geo: CellGeometry,
+    d: Domain,
+    atol: float,
+    need: NDArray[np.bool_],
+    previous: GaussianMixture | None = None,
+) -> tuple[PieceIntegrals, PieceIntegrals | None]:
+    """:func:`integrate_pieces` one component at a time, each on the pieces of the cells
+    that need it (:func:`controllers.component_screening.needed_components`); a piece's side
+    whose cell does not need the component counts for no cell (index ``n``), so its
+    tolerance comes from the cell that does.  Density nodes carry per-side weights (0 or 1)
+    for the Jacobian rows of the two cells.
+
+    With ``previous`` (one component per component of ``mixture``), component g of both is
+    integrated in the same call on the same panels: the previous one with weight 0 in the
+    call, so that the panels are refined for the current density and the density nodes are
+    the current one's (a step apart, the two differ by far less than the panels resolve)."""
+    n, G = need.shape
+    P = pieces.size
+    width = 1 if previous is None else 2
+    green = np.zeros((width, P, GREEN, G))
+    green_abs = np.zeros((width, P, 2, G))
+    need_ext = np.vstack((need, np.zeros((1, G), dtype=bool)))
+    inner, outer = geo.arc_inner, geo.arc_outer
+    keep = np.flatnonzero(mixture.weights > 0)
+    nodes: list = []
+    panels = unconverged = 0
+    for g in range(G):
+        use_plus, use_minus = need_ext[plus, g], need_ext[minus, g]
+        idx = np.flatnonzero(use_plus | use_minus)
+        if idx.size == 0:
+            continue
+        k = keep[g]
+        mixtures = [mixture] if previous is None else [mixture, previous]
+        both = GaussianMixture(
+            np.concatenate([m.means[k : k + 1] for m in mixtures]),
+            np.concatenate([m.covariances[k : k + 1] for m in mixtures]),
+            np.concatenate([m.weights[k : k + 1] for m in mixtures]),
+        )
+        comp = components(both, d)
+        if previous is not None:
+            comp = comp._replace(weight=np.array([comp.weight[0], 0.0]))
+        sub = Pieces(
+            frame=pieces.frame[idx], lo=pieces.lo[idx], hi=pieces.hi[idx], ends=pieces.ends[:, idx]
+        )
+        res = integrate_pieces(
+            sub,
+            np.where(use_plus[idx], plus[idx], n),
+            np.where(use_minus[idx], minus[idx], n),
+            n,
+            dens[idx],
+            comp,
+            d,
+            atol=atol,
+        )
+        for j in range(width):
+            green[j, idx, :, g] = res.green[:, :, j]
+            green_abs[j, idx, :, g] = res.green_abs[:, :, j]
+        for kk, q, fw in res.nodes:
+            arcs = idx[kk]  # density pieces are shared arcs: inner side a, outer side b
+            side = np.column_stack((need_ext[inner[arcs], g], need_ext[outer[arcs], g]))
+            nodes.append((arcs, q, fw, side.astype(np.float64)))
+        panels += res.panels
+        unconverged += res.unconverged
+    current = PieceIntegrals(green[0], green_abs[0], nodes, panels, unconverged)
+    if previous is None:
+        return current, None
+    return current, PieceIntegrals(green[1], green_abs[1], [], panels, unconverged)
+
+
+def _by_cell(
+    plus: NDArray[np.int64], minus: NDArray[np.int64], values: Array, n: int, sign: float
+) -> Array:
+    """Per cell, the sum of its pieces' ``values`` ``(P, C)``: ``+values`` for the cell a
+    piece adds to (``plus``) and ``sign * values`` for the one it subtracts from (``minus``;
+    index ``n`` is "no cell" and dropped) -- the signed (``sign = -1``) or absolute
+    (``sign = +1``) incidence matrix times ``values``, as a sparse product."""
+    P = values.shape[0]
+    if (n + 1) * P <= _DENSE_INCIDENCE:  # small teams: a dense product is cheaper to set up
+        dense = np.zeros((n + 1, P))
+        cols = np.arange(P)
+        dense[plus, cols] = 1.0
+        dense[minus, cols] = sign
+        return dense[:n] @ values
+    inc = csr_matrix(
+        (
+            np.concatenate((np.ones(P), np.full(P, sign))),
+            (np.concatenate((plus, minus)), np.concatenate((np.arange(P), np.arange(P)))),
+        ),
+        shape=(n + 1, P),
+    )
+    return np.asarray(inc[:n] @ values)
 
 
 def _self_check(masses: Array, geo: CellGeometry, comp: Components, d: Domain) -> str | None:
@@ -266,7 +464,8 @@ def _jacobian(
     dinv = ((wb - wa) * (wb + wa) * iw2[geo.arc_inner] * iw2[geo.arc_outer])[:, None]
     gap_b = (p[geo.arc_outer] - p[geo.arc_inner]) * iw2[geo.arc_outer][:, None]
     flat, vals = [], []
-    for k, q, fw in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, 2, m)
+    for batch in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, 2, m)
+        k, q, fw = batch[:3]
         ab = ab_all[k]  # (K, 2): robots a, b of each panel
         K, m = q.shape[0], q.shape[2]
         # With the nodes along the last axis: Y[0] = [q - p_a, q - p_b] and Y[1] = [q - c_a,
@@ -280,6 +479,8 @@ def _jacobian(
         diff = dinv[k][:, :, None] * Y[0][:, 0] + gap_b[k][:, :, None]
         fg = fw / np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2)  # f ds / g
         lhs = Y[1] * (fg[:, None, :] / denom[ab][:, :, None])[:, :, None, :]
+        if len(batch) > 3:  # screened: only the rows of the cells that need the component
+            lhs *= batch[3][:, :, None, None]
         # X[:, r, c] = int lhs_r ker_c; the blocks (a,a), (a,b), (b,a), (b,b) with signs.
         X = lhs.reshape(K, 4, m) @ ker.reshape(K, 4, m).transpose(0, 2, 1)
         X *= _SIGNS

@@ -133,11 +133,12 @@ class CoverageTracker:
 
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario, drives: Sequence[str] | None = None, qp_solver: str = "osqp"
+        cls, scenario: Scenario, drives: Sequence[str] | None = None, qp_solver: str = "auto"
     ) -> CoverageTracker:
         """The controller a scenario describes; ``drives`` overrides the kinematics per robot
         (default: every robot a unicycle, as on the Robotarium); ``qp_solver`` is the safety
-        filter's back end (``"osqp"``, or ``"cvxopt"`` where OSQP is not installed)."""
+        filter's back end (``"auto"``: OSQP below 50 robots and PIQP from there on;
+        ``"osqp"``, ``"piqp"``, or ``"cvxopt"`` where neither is installed)."""
         n = scenario.n_robots
         drives = tuple(drives) if drives is not None else (GROUND,) * n
         if len(drives) != n:
@@ -201,15 +202,22 @@ class CoverageTracker:
         return self.weights.size
 
     def _coverage(
-        self, points: Array, density: GaussianMixture, active: NDArray[np.int64]
-    ) -> CoverageState:
+        self,
+        points: Array,
+        density: GaussianMixture,
+        active: NDArray[np.int64],
+        previous: GaussianMixture | None,
+    ) -> tuple[CoverageState, Array | None]:
         """Coverage of the active robots, reported for the whole team (inactive robots: no
-        mass, centroid at their own point, zero Jacobian blocks)."""
+        mass, centroid at their own point, zero Jacobian blocks); and the active robots'
+        centroids under ``previous`` on the same cells (for dc/dt (38)), if given."""
         cov = coverage_state(
-            points, self.weights[active], self.domain, density, **self.coverage_kwargs
-        )
+            points, self.weights[active], self.domain, density, previous=previous,
+            **self.coverage_kwargs,
+        )  # fmt: skip
+        before = cov.previous_centroids
         if active.size == self.n_robots:
-            return cov
+            return cov, before
         n = self.n_robots
         masses = np.zeros(n)
         moments = np.zeros((n, 2))
@@ -222,7 +230,8 @@ class CoverageTracker:
         )
         dc_dp[np.ix_(_xy(active), _xy(active))] = cov.dc_dp
         neighbors = frozenset((int(active[i]), int(active[j])) for i, j in cov.neighbors)
-        return CoverageState(masses, moments, centroids, cov.cost, dc_dp, neighbors, cov.method)
+        team = CoverageState(masses, moments, centroids, cov.cost, dc_dp, neighbors, cov.method)
+        return team, before
 
     def sensor_points(self, poses: ArrayLike) -> Array:
         """Controlled points ``(N,2)``: ahead of the axle for unicycles, the position itself otherwise."""
@@ -253,18 +262,18 @@ class CoverageTracker:
         self.kalman.step(points, [m for m in measurements if not frozen[m.robot]])
         means, covs = self.kalman.position_marginals()
         density = GaussianMixture(means, covs)
-        cov = self._coverage(points[active], density, active)
-        dc_dt = None
-        if (
+        rate = (
             self.use_centroid_rate
             and self._previous_density is not None
             and self._previous_active == tuple(active)
-        ):
-            before = coverage_state(
-                points[active], self.weights[active], self.domain, self._previous_density,
-                jacobian=False, **self.coverage_kwargs,
-            )  # fmt: skip
-            dc_dt = centroid_rate(cov.centroids[active], before.centroids, self.dt)
+        )
+        # dc/dt (38): the centroids of this step's cells under the previous density, from the
+        # same cell construction (the robots have not moved since)
+        previous = self._previous_density if rate else None
+        cov, before = self._coverage(points[active], density, active, previous)
+        dc_dt = None
+        if before is not None:
+            dc_dt = centroid_rate(cov.centroids[active], before, self.dt)
         self._previous_density = density
         self._previous_active = tuple(active)
         u_nom = np.zeros((self.n_robots, 2))
