@@ -68,7 +68,19 @@ def _run(args: argparse.Namespace) -> int:
     from robotarium_shim.app.experiment import OutputError, run_experiment
     from robotarium_shim.app.scenario_io import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    if args.robots is not None or args.targets is not None:
+        if args.scenario != "swarm":
+            print(
+                "hetcov: --robots and --targets size a swarm scenario: use them with "
+                f"--scenario swarm (got --scenario {args.scenario})",
+                file=sys.stderr,
+            )
+            return 2
+        from robotarium_shim.app.scenario_io import swarm_scenario
+
+        scenario = swarm_scenario(args.robots or 200, args.targets or 10, args.layout_seed)
+    else:
+        scenario = load_scenario(args.scenario)
     if args.vehicle and args.backend == "sim":
         print("hetcov: --vehicle needs --backend mavlink or mixed", file=sys.stderr)
         return 2
@@ -156,6 +168,18 @@ def _export(args: argparse.Namespace) -> int:
         return 0
     print(f"checking it (hetcov robotarium check {args.out}):")
     return _check(args.out, args, env={"HETCOV_SHOW_FIGURE": "0", "HETCOV_REAL_TIME": "0"})
+
+
+def _write_swarm(args: argparse.Namespace) -> int:
+    from robotarium_shim.app.scenario_io import swarm_toml
+
+    if args.out.is_dir():
+        print(f"hetcov: --out {args.out} is a folder; name the TOML file to write", file=sys.stderr)
+        return 2
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(swarm_toml(args.robots, args.targets, args.layout_seed), encoding="utf-8")
+    print(f"wrote {args.out}")
+    return 0
 
 
 def _sitl(args: argparse.Namespace) -> int:
@@ -323,6 +347,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--out", type=Path, default=Path("hetcov-out"), help="output folder (default: ./hetcov-out)"
     )
+    run.add_argument(
+        "--robots", type=_positive_int, default=None, metavar="N",
+        help="with --scenario swarm: a swarm of N robots instead of 200 (controllers/swarm.py)",
+    )  # fmt: skip
+    run.add_argument(
+        "--targets", type=_positive_int, default=None, metavar="M",
+        help="with --scenario swarm: M targets instead of 10",
+    )  # fmt: skip
+    run.add_argument(
+        "--layout-seed", type=_non_negative_int, default=0, metavar="S",
+        help="with --robots/--targets: seed of the generated layout (default 0, as shipped)",
+    )  # fmt: skip
     run.add_argument("--show", action="store_true", help="open a live matplotlib window")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--backend", choices=("sim", "mavlink", "mixed"), default="sim",
@@ -357,6 +393,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_check_options(robotarium, main=False)
     robotarium.set_defaults(func=_export)
+
+    scenario = sub.add_parser("scenario", help="write a generated scenario as a TOML file")
+    scenario_sub = scenario.add_subparsers(dest="family", required=True)
+    swarm = scenario_sub.add_parser(
+        "swarm", help="N robots (half ground, half aerial) and M targets, arena sized to fit"
+    )
+    swarm.add_argument("--robots", type=_positive_int, default=200, metavar="N")
+    swarm.add_argument("--targets", type=_positive_int, default=10, metavar="M")
+    swarm.add_argument("--layout-seed", type=_non_negative_int, default=0, metavar="S")
+    swarm.add_argument("--out", type=Path, required=True, help="the TOML file to write")
+    swarm.set_defaults(func=_write_swarm)
 
     sitl = sub.add_parser(
         "sitl", help="run MAVLink vehicle emulators (ArduPilot or PX4 flavour)", add_help=False

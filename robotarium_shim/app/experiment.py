@@ -38,6 +38,7 @@ from robotarium_shim.app.atomic import replacing
 from robotarium_shim.app.progress import Progress
 from robotarium_shim.app.scenario_io import write_scenario
 from robotarium_shim.backends.registry import create_backend
+from robotarium_shim.rps.generations import CLASSIC
 from robotarium_shim.rps.robotarium import Robotarium
 from vehicles.targets import VirtualTargets, world_streams
 
@@ -274,8 +275,13 @@ def run_experiment(
         options = experiment_backend_options(scenario, backend, out, backend_options)
         chosen = create_backend(backend, poses0, scenario.platform.time_step, **options)
 
+        # an arena other than the Robotarium's (the swarm scenarios) is checked as it is
+        robotarium_arena = (
+            None if scenario.arena.bounds == CLASSIC.bounds else scenario.arena.bounds
+        )
+
         def robotarium_factory(**kwargs):
-            return Robotarium(backend=chosen, **kwargs)
+            return Robotarium(backend=chosen, arena=robotarium_arena, **kwargs)
 
     try:
         r = robotarium_factory(

@@ -16,6 +16,9 @@ from robotarium_shim.app.atomic import replacing
 
 TARGET_COLORS = ("#e75480", "#2bb39a", "#8e6bd8", "#d98b2b")
 ESTIMATE_COLORS = ("#1f4fd1", "#c41cc4", "#4b2a8a", "#8a4b12")
+#: Teams larger than this are drawn as dots (no numbers, no sensing circles, no headings) and
+#: their measurements as one raster: at 200 robots the paper's style is a solid blot.
+LARGE_TEAM = 20
 GROUND_COLOR = "#3a7bd5"
 AERIAL_COLOR = "#f2c400"
 
@@ -68,7 +71,9 @@ def draw_snapshot(
     )
     _draw_zone(ax, scenario)
     for line in cell_boundary_polylines(pts, weights, a.bounds):
-        ax.plot(line[:, 0], line[:, 1], "k-", lw=1.0, zorder=3)
+        ax.plot(line[:, 0], line[:, 1], "k-", lw=0.4 if scenario.n_robots > LARGE_TEAM else 1.0,
+                zorder=3)  # fmt: skip
+    large = scenario.n_robots > LARGE_TEAM
     for n in range(truth.shape[0]):
         ax.add_patch(
             _cov_ellipse(
@@ -79,13 +84,19 @@ def draw_snapshot(
             ax.plot(
                 [pts[i, 0], truth[n, 0]],
                 [pts[i, 1], truth[n, 1]],
-                "--",
+                "-" if large else "--",
                 color="#1a9e3a",
-                lw=1,
+                lw=0.4 if large else 1,
+                alpha=0.5 if large else 1.0,
                 zorder=5,
             )
         ax.plot(*truth[n, :2], "D", color=TARGET_COLORS[n % 4], mec="k", ms=7, zorder=8)
-    for i, robot in enumerate(scenario.robots):
+    if large:
+        ground = np.array([r.kind == "ground" for r in scenario.robots])
+        for mask, color in ((ground, GROUND_COLOR), (~ground, AERIAL_COLOR)):
+            ax.plot(pts[mask, 0], pts[mask, 1], "o", color=color, mec="k", mew=0.3, ms=3.2,
+                    zorder=7)  # fmt: skip
+    for i, robot in enumerate(() if large else scenario.robots):
         color = GROUND_COLOR if robot.kind == "ground" else AERIAL_COLOR
         ax.add_patch(
             plt.Circle(
@@ -119,9 +130,10 @@ def draw_snapshot(
                                            (E, ESTIMATE_COLORS, 1.0, "estimate")):  # fmt: skip
                 ax.plot(path[:, n, 0], path[:, n, 1], "-", color=colors[n % 4], lw=lw, zorder=6,
                         label=f"target {n + 1} {what}")  # fmt: skip
-        ax.legend(
-            loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2, fontsize=6, frameon=False
-        )
+        if T.shape[1] <= len(TARGET_COLORS):
+            ax.legend(
+                loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2, fontsize=6, frameon=False
+            )
     ax.set_xlim(a.xmin - 0.05, a.xmax + 0.05)
     ax.set_ylim(a.ymin - 0.05, a.ymax + 0.05)
     ax.set_aspect("equal")
@@ -200,12 +212,36 @@ def write_snapshots(path: Path, scenario: Scenario, arrays: dict) -> None:
         ax.set_title(f"({chr(ord('a') + n)}) step {p + 1}", fontsize=9)
     for ax in axes.ravel()[len(picks) :]:
         ax.set_axis_off()
-    fig.suptitle(
-        "Robots (squares; 1-2 ground: blue, 3-5 aerial: yellow), sensing circles (green), measurement links "
-        "(dashed), weighted Voronoi cells (black), 2σ posteriors (blue), true targets (diamonds), hill (yellow)",
-        fontsize=9,
-    )
+    fig.suptitle(snapshot_caption(scenario), fontsize=9)
     save(fig, path)
+
+
+def snapshot_caption(scenario: Scenario) -> str:
+    """Fig. 5's legend line, naming the scenario's own ground and aerial robots."""
+    kinds = [r.kind for r in scenario.robots]
+    ground = [i + 1 for i, k in enumerate(kinds) if k == "ground"]
+    aerial = [i + 1 for i, k in enumerate(kinds) if k != "ground"]
+    hills = "hills" if len(scenario.zones) > 1 else "hill"
+    if scenario.n_robots > LARGE_TEAM:
+        return (
+            f"{len(ground)} ground robots (blue dots, kept off the {hills}) and {len(aerial)} "
+            "aerial robots (yellow dots) at their sensor points, measurement links (green),\n"
+            f"weighted Voronoi cells (black), 2σ posteriors (blue), true targets (diamonds), "
+            f"{hills} (yellow); on the last panel the targets' true paths (thick) and estimates"
+        )
+
+    def span(ids: list[int]) -> str:
+        if not ids:
+            return "none"
+        if ids == list(range(ids[0], ids[-1] + 1)) and len(ids) > 1:
+            return f"{ids[0]}-{ids[-1]}"
+        return ", ".join(map(str, ids))
+
+    return (
+        f"Robots (squares; {span(ground)} ground: blue, {span(aerial)} aerial: yellow), sensing "
+        "circles (green), measurement links (dashed), weighted Voronoi cells (black), "
+        f"2σ posteriors (blue), true targets (diamonds), {hills} (yellow)"
+    )
 
 
 def step_runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -219,6 +255,9 @@ def write_measurement_raster(path: Path, scenario: Scenario, arrays: dict) -> No
     """``measurements.png``: for each robot, the steps in which it measured each target."""
     measured = arrays["measured"]
     k, m, n = measured.shape
+    if n > LARGE_TEAM:
+        _write_team_raster(path, scenario, measured)
+        return
     fig, axes = plt.subplots(
         n, 1, figsize=(9, 0.55 * n * max(m, 2) + 0.8), dpi=150, sharex=True, squeeze=False
     )
@@ -240,6 +279,33 @@ def write_measurement_raster(path: Path, scenario: Scenario, arrays: dict) -> No
     fig.suptitle(
         "Who measured which target (3): a bar over every step with a measurement", fontsize=9
     )
+    save(fig, path)
+
+
+def _write_team_raster(path: Path, scenario: Scenario, measured: np.ndarray) -> None:
+    """``measurements.png`` for a large team: one row per robot (ground robots first), one
+    column per step, coloured by how many targets the robot measured; and per target, how
+    many robots measured it."""
+    k, m, n = measured.shape
+    order = sorted(range(n), key=lambda i: (scenario.robots[i].kind != "ground", i))
+    count = measured.sum(axis=1)[:, order].T  # (robots, steps)
+    fig, (top, bottom) = plt.subplots(
+        2, 1, figsize=(10, 7), dpi=150, sharex=True, gridspec_kw={"height_ratios": [3, 1]}
+    )
+    img = top.imshow(count, aspect="auto", interpolation="nearest", cmap="viridis",
+                     extent=(0.5, k + 0.5, n + 0.5, 0.5))  # fmt: skip
+    n_ground = sum(r.kind == "ground" for r in scenario.robots)
+    top.axhline(n_ground + 0.5, color="w", lw=0.8)
+    top.set_ylabel(f"robot (ground 1-{n_ground}, then aerial)")
+    top_count = max(1, int(count.max()))
+    fig.colorbar(img, ax=top, label="targets measured", ticks=range(top_count + 1))
+    per_target = measured.sum(axis=2)  # (steps, targets)
+    for t in range(m):
+        bottom.plot(np.arange(1, k + 1), per_target[:, t], lw=0.8, color=TARGET_COLORS[t % 4])
+    bottom.set_ylabel("robots measuring\neach target")
+    bottom.set_xlabel("time step k")
+    bottom.grid(True, alpha=0.3)
+    fig.suptitle(f"Who measured what (3): {n} robots, {m} targets", fontsize=9)
     save(fig, path)
 
 

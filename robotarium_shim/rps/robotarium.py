@@ -27,6 +27,8 @@ to it (what runs on the Robotarium itself, see :mod:`robotarium_shim.rps.real_rp
 
 from __future__ import annotations
 
+import dataclasses
+import sys
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -87,6 +89,9 @@ class Robotarium:
         backend: ``"sim"`` (default), ``"rps"``, a registered backend name or a
             :class:`Backend` instance.
         backend_options: keyword arguments for a named backend's factory.
+        arena: hetcov only (not in rps): ``(x_min, x_max, y_min, y_max)`` of an arena other
+            than the Robotarium's, for teams it does not hold (the ``swarm`` scenarios); the
+            boundary check and the figure use it and the 50-robot limit is lifted.
 
     Raises:
         TypeError: an argument of the wrong kind.
@@ -121,6 +126,7 @@ class Robotarium:
         generation: str = "auto",
         backend: str | Backend | None = None,
         backend_options: Mapping[str, Any] | None = None,
+        arena: tuple[float, float, float, float] | None = None,
     ) -> None:
         given2 = {
             "use_distance_sensors": use_distance_sensors,
@@ -143,6 +149,8 @@ class Robotarium:
         spec = resolve_generation(
             generation, [k for k, v in given2.items() if v is not None], run.generation
         )
+        if arena is not None:
+            spec = _with_arena(spec, arena)
         n = _check_count(number_of_robots, spec)
         target = _check_initial_conditions(initial_conditions, n)
         self.spec: GenerationSpec = spec
@@ -476,6 +484,19 @@ def _check_bool(name: str, value: object) -> None:
 def _check_optional_bool(name: str, value: object) -> None:
     if value is not None:
         _check_bool(name, value)
+
+
+def _with_arena(spec: GenerationSpec, arena: object) -> GenerationSpec:
+    """``spec`` with its bounds replaced by ``arena`` and no robot limit."""
+    try:
+        bounds = tuple(float(v) for v in arena)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise TypeError(f"arena must be (x_min, x_max, y_min, y_max), got {arena!r}") from None
+    if len(bounds) != 4 or not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
+        raise ValueError(
+            f"arena must be (x_min, x_max, y_min, y_max) with min < max, got {arena!r}"
+        )
+    return dataclasses.replace(spec, bounds=bounds, max_robots=sys.maxsize)
 
 
 def _check_count(value: object, spec: GenerationSpec) -> int:
