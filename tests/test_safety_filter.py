@@ -203,6 +203,37 @@ def test_working_set_of_large_teams_gives_the_full_solution(seed, n):
         assert 2 * d @ (a.u[i] - a.u[j]) + term >= -1e-6
 
 
+@settings(max_examples=6, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(50, 130))
+def test_piqp_back_end_gives_the_optimum_of_a_dense_team(seed, n):
+    """PIQP (solver="auto" from 50 robots on): on a dense lattice with many binding rows its
+    solution keeps every row and its cost is the interior-point reference's (Clarabel to
+    1e-12) within 1e-7 relative; and it lands where OSQP at a tight tolerance lands."""
+    rng = np.random.default_rng(seed)
+    D = 0.17
+    pts, poses = lattice(rng, n)
+    flt = make_filter(n, D, ClassK(100.0), solver="auto")
+    assert flt.solver == "piqp" and not flt._working_set
+    u_nom = rng.normal(scale=0.3, size=(n, 2)) + 0.5 * (rng.uniform(-1, 1, 2) - pts)
+    a = flt.filter(pts, u_nom, poses)
+    assert a.status == "solved"
+    problem, u = safety_problem(flt, pts, u_nom, poses)
+    u.value = a.u
+    assert max(float(np.max(c.violation())) for c in problem.constraints) <= 1e-8
+    cost = float(np.sum((a.u - u_nom) ** 2))
+    best = all_pairs_optimum(flt, pts, u_nom, poses)
+    assert abs(cost - best) <= 1e-7 * best + 1e-10
+    tight = make_filter(n, D, ClassK(100.0), solver="osqp", eps=1e-9).filter(pts, u_nom, poses)
+    np.testing.assert_allclose(a.u, tight.u, atol=1e-5)
+
+
+def test_auto_solver_is_osqp_for_small_teams_and_piqp_for_large_ones():
+    assert make_filter(49, 0.17, ClassK(100.0), solver="auto").solver == "osqp"
+    assert make_filter(50, 0.17, ClassK(100.0), solver="auto").solver == "piqp"
+    with pytest.raises(ValueError, match="solver must be"):
+        make_filter(5, 0.17, ClassK(100.0), solver="gurobi")
+
+
 def all_pairs_optimum(flt, pts, u_nom, poses) -> float:
     """min |u - u_nom|^2 over the filter's rows with every pair (the cvxpy reference
     problem), by CLARABEL to 1e-12."""
