@@ -30,8 +30,18 @@ from cvxopt import matrix, solvers
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from robotarium_shim.rps import defaults
 from robotarium_shim.rps.utilities import barrier_certificates as sbc
 from robotarium_shim.rps.utilities import barrier_certificates2 as sbc2
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _improved_mode():
+    """These are hetcov's exact certificates: the ``--improved`` mode.  The parity mode's
+    rps QPs are checked against rps in ``tests/test_rps_parity_mode.py``."""
+    with defaults.using(improved=True):
+        yield
+
 
 R_WHEEL, WMAX = 0.016, 12.5
 EXACT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}

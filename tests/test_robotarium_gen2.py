@@ -21,6 +21,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from robotarium_shim.backends.registry import BACKENDS, register_backend  # noqa: E402
 from robotarium_shim.backends.sim import SimBackend  # noqa: E402
+from robotarium_shim.rps import defaults  # noqa: E402
 from robotarium_shim.rps.robotarium import Robotarium  # noqa: E402
 from robotarium_shim.rps.utilities import misc  # noqa: E402
 
@@ -169,13 +170,13 @@ def test_robots_start_on_chargers_and_are_driven_to_the_initial_conditions(recor
     state = np.random.get_state()
     random.seed(8)
     np.random.seed(9)
-    with contextlib.redirect_stdout(io.StringIO()) as out:
+    with contextlib.redirect_stdout(io.StringIO()) as out, defaults.using(improved=True):
         r = Robotarium(
             number_of_robots=n, sim_in_real_time=False, backend=recording_backend, generation="2.x"
         )
     np.testing.assert_allclose(Recording.starts[-1], chargers)
     np.testing.assert_allclose(r.initial_conditions, ic)
-    # the start-up drew nothing from the script's generator
+    # --improved: the start-up drew nothing from the script's generator
     assert all(
         np.array_equal(a, b) for a, b in zip(np.random.get_state()[1:2], state[1:2], strict=True)
     )
@@ -245,7 +246,8 @@ def test_front_sensor_sees_a_wall_or_a_robot_at_its_distance(x, y, theta, gap, r
         wall = sensor + gap * heading(theta)
         side = 3.0 * heading(theta + np.pi / 2)
         poses, obstacles = pose[:, None], np.array([[wall - side, wall + side]])
-    r = gen2(poses.shape[1], poses, use_distance_sensors=True, obstacles=obstacles)
+    with defaults.using(improved=True):  # exact readings
+        r = gen2(poses.shape[1], poses, use_distance_sensors=True, obstacles=obstacles)
     assert np.all(np.isnan(r.get_distances()))
     r.get_poses()
     r.set_velocities(np.arange(poses.shape[1]), np.zeros((2, poses.shape[1])))
@@ -269,7 +271,8 @@ def test_no_distances_without_the_sensors():
 
 
 def test_imu_encoders_compass_and_magnetometer():
-    r = gen2(1, np.array([[0.0], [0.0], [0.3]]))
+    with defaults.using(improved=True):  # exact readings
+        r = gen2(1, np.array([[0.0], [0.0], [0.3]]))
     v, w = 0.1, 1.5
     for _ in range(3):
         r.get_poses()

@@ -4,7 +4,8 @@
 
 Covers the rps 2.x additions (not installable here, so checked against their
 specification and properties), every deliberate difference listed in
-``robotarium_shim/rps/utilities/DIFFERENCES.md``, graph properties of the random
+``robotarium_shim/rps/utilities/DIFFERENCES.md`` (the ``--improved`` mode, which this
+module runs in), graph properties of the random
 Laplacians, argument validation, and the rule that the shim never imports
 ``rps``.
 """
@@ -36,8 +37,17 @@ from hypothesis import assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
 
+from robotarium_shim.rps import defaults  # noqa: E402
 from robotarium_shim.rps.utilities import controllers, graph, misc, transformations  # noqa: E402
 from tests.test_rps_utilities_parity import matrices, poses_and_vectors  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _improved_mode():
+    """The differences checked here are those of the ``--improved`` mode."""
+    with defaults.using(improved=True):
+        yield
+
 
 TOL = {"rtol": 1e-12, "atol": 1e-12}
 ROOT = Path(__file__).resolve().parents[1]
@@ -454,11 +464,15 @@ def test_2x_parking_controllers_stop_parked_robots(states, offsets):
     np.testing.assert_allclose(hybrid[:, ~parked], expected[:, ~parked], **TOL)
 
 
-def test_misc_star_import_exports_functions_and_np_but_not_plt():
+def test_misc_star_import_exports_functions_np_and_plt_like_classic_rps():
     namespace: dict[str, object] = {}
     exec("from robotarium_shim.rps.utilities.misc import *", namespace)
     assert {"generate_initial_conditions", "at_pose", "create_at_pose", "np"} <= set(namespace)
-    assert "plt" not in namespace and "random" not in namespace
+    assert namespace["plt"] is plt  # classic rps's misc leaks pyplot, and scripts use it
+    assert "random" not in namespace
+    rps_namespace: dict[str, object] = {}
+    exec("from rps.utilities.misc import *", rps_namespace)
+    assert rps_namespace["plt"] is plt
 
 
 def test_controllers_module_reexports_transformations_like_rps():

@@ -237,12 +237,23 @@ def test_consensus_under_the_rps_backend_is_the_real_rps_run(real_rps_traces, tm
     np.testing.assert_array_equal(ours, theirs)
 
 
-def test_barrier_script_reaches_the_same_goals_as_the_real_rps(real_rps_traces, tmp_path):
-    """The certificate binds while the robots pass each other, and the shim's exact QP
-    with wheel rows and rps's loose cvxopt solve give different commands there, so the
-    paths differ; the end points do not: both runs reach the goals (5 cm) safely."""
-    theirs, _ = real_rps_traces["classic_barriers"]
+def test_barrier_script_in_parity_mode_is_the_real_rps_run(real_rps_traces, tmp_path):
+    """By default the certificate is rps's own QP with rps's loose cvxopt settings: the
+    same path and the same report (actuator warnings included) as the real rps."""
+    theirs, their_out = real_rps_traces["classic_barriers"]
     ours, our_out = run_cli("classic_barriers", tmp_path)
+    np.testing.assert_allclose(ours, theirs, atol=1e-6, rtol=0)
+    assert report_of(our_out) == report_of(their_out)
+    assert "actuator limits were exceeded" in our_out
+
+
+def test_barrier_script_reaches_the_same_goals_as_the_real_rps(real_rps_traces, tmp_path):
+    """``--improved``: the certificate binds while the robots pass each other, and the
+    shim's exact QP with wheel rows and rps's loose cvxopt solve give different commands
+    there, so the paths differ; the end points do not: both runs reach the goals (5 cm)
+    safely."""
+    theirs, _ = real_rps_traces["classic_barriers"]
+    ours, our_out = run_cli("classic_barriers", tmp_path, "--improved")
     goals = np.array([[1.0, -1.0, 0.2, -0.25], [-0.05, 0.05, 0.7, -0.7]])
     for trace in (ours, theirs):
         assert np.max(np.linalg.norm(trace[-1, :2] - goals, axis=0)) < 0.05
@@ -261,6 +272,7 @@ def test_gen2_go_to_pose_script(tmp_path):
         "gen2_go_to_pose",
         tmp_path,
         "--no-real-time",
+        "--improved",
         env_name="HETCOV_SCRIPT_RESULT",
         suffix=".npz",
     )
@@ -282,7 +294,7 @@ def test_gen2_formation_script_in_a_subprocess(tmp_path):
     env["PYTHONPATH"] = str(ROOT)
     done = subprocess.run(
         [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run", "--no-real-time",
-         str(SCRIPTS / "gen2_formation.py")],
+         "--improved", str(SCRIPTS / "gen2_formation.py")],
         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr

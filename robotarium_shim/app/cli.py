@@ -189,6 +189,7 @@ def _robotarium_run(args: argparse.Namespace) -> int:
             backend_options=dict(args.backend_option),
             no_figure=args.no_figure,
             no_real_time=args.no_real_time,
+            improved=args.improved,
         )
     except FileNotFoundError as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
@@ -239,6 +240,13 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--no-figure", action="store_true", help="never open the Robotarium figure")
     run.add_argument(
         "--no-real-time", action="store_true", help="do not pace steps at 0.033 s wall-clock time"
+    )
+    run.add_argument(
+        "--improved",
+        action="store_true",
+        help="use hetcov's improved rps utilities (exact certificates that keep the wheels "
+        "within their limits, rps's bugs fixed, noise-free sensors) instead of the script's "
+        "rps generation's own behaviour; see robotarium_shim/rps/utilities/DIFFERENCES.md",
     )
     run.add_argument("script_args", nargs=argparse.REMAINDER, help="arguments passed to the script")
     run.set_defaults(func=_robotarium_run)

@@ -28,6 +28,9 @@ class RobotariumDefaults:
         backend_options: keyword arguments for that backend's factory.
         force_no_figure: ignore ``show_figure=True`` (headless runs).
         force_no_real_time: ignore ``sim_in_real_time=True`` (run as fast as possible).
+        improved: use hetcov's improved utilities (exact certificates with wheel limits,
+            rps's bugs fixed) instead of the generation's own behaviour (``--improved``;
+            see :mod:`robotarium_shim.rps.parity`).
     """
 
     generation: str = "classic"
@@ -35,6 +38,7 @@ class RobotariumDefaults:
     backend_options: Mapping[str, Any] = field(default_factory=dict)
     force_no_figure: bool = False
     force_no_real_time: bool = False
+    improved: bool = False
 
     def __post_init__(self) -> None:
         if self.generation not in GENERATIONS:

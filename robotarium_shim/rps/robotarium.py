@@ -180,7 +180,9 @@ class Robotarium:
         self._checked_poses_already = False
         self._previous_render_time = time.perf_counter()
         self.initializing = False
-        self._sensors = Gen2Sensors(spec, n, segments, self.use_distance_sensors)
+        self._sensors = Gen2Sensors(
+            spec, n, segments, self.use_distance_sensors, noisy=gen2 and not run.improved
+        )
         self._figure = None
         self.figure = self.axes = self._fig = self._axes_handle = None
         if self.show_figure:

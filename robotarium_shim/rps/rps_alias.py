@@ -12,6 +12,10 @@ answers every import of ``rps`` or ``rps.<name>``:
                               in :data:`UTILITY_MODULES`
 ============================  ==================================================
 
+``rps.examples`` is the folder of examples the running script sits in (the nearest
+folder named ``examples`` above it, given as ``examples_dir``), so an official example
+that imports a helper beside it (``from rps.examples.state_estimation... import X``)
+finds it; its submodules are found by the normal path search below that folder.
 Any other ``rps.*`` name fails with :class:`ModuleNotFoundError` naming it.  The
 ``rps`` modules already in ``sys.modules`` (a real rps imported earlier) are set
 aside on install and put back on uninstall, so the process is left as it was.
@@ -77,8 +81,9 @@ class _ExistingModuleLoader(importlib.abc.Loader):
 
 
 class _AliasFinder(importlib.abc.MetaPathFinder):
-    def __init__(self) -> None:
+    def __init__(self, examples_dir: str | None = None) -> None:
         self.active = True
+        self.examples_dir = examples_dir
 
     def find_spec(
         self,
@@ -88,6 +93,13 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
     ) -> importlib.machinery.ModuleSpec | None:
         if not self.active or not _is_rps(fullname):
             return None
+        if self.examples_dir is not None:
+            if fullname == "rps.examples":
+                spec = importlib.machinery.ModuleSpec(fullname, None, is_package=True)
+                spec.submodule_search_locations = [self.examples_dir]
+                return spec
+            if fullname.startswith("rps.examples."):
+                return None  # found below rps.examples.__path__ by the path finder
         target_name = shim_module_name(fullname)
         if target_name is None:
             raise ModuleNotFoundError(
@@ -111,8 +123,8 @@ class RpsAlias:
 
     _active: RpsAlias | None = None
 
-    def __init__(self) -> None:
-        self._finder = _AliasFinder()
+    def __init__(self, examples_dir: str | None = None) -> None:
+        self._finder = _AliasFinder(examples_dir)
         self._originals: dict[str, ModuleType] = {}
         self.installed = False
 

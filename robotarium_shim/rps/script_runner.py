@@ -40,6 +40,15 @@ def detect_generation(source: str) -> str:
     return "2.x" if _DEBUG_CALL.search(code) else "classic"
 
 
+def examples_folder(script: Path) -> str | None:
+    """The nearest folder named ``examples`` above ``script`` (what ``rps.examples`` means
+    for it), or None."""
+    for folder in script.parents:
+        if folder.name == "examples":
+            return str(folder)
+    return None
+
+
 @contextlib.contextmanager
 def _script_context(script: Path, argv: Sequence[str]) -> Iterator[None]:
     saved_argv, saved_path, saved_cwd = sys.argv[:], sys.path[:], os.getcwd()
@@ -64,6 +73,7 @@ def run_script(
     backend_options: Mapping[str, Any] | None = None,
     no_figure: bool = False,
     no_real_time: bool = False,
+    improved: bool = False,
 ) -> dict[str, Any]:
     """Run the Robotarium script ``script`` against the shim; return its globals.
 
@@ -76,6 +86,8 @@ def run_script(
         backend_options: keyword arguments for the backend's factory.
         no_figure: never open the Robotarium figure.
         no_real_time: never pace steps at wall-clock time.
+        improved: hetcov's improved utilities instead of the generation's own behaviour
+            (:mod:`robotarium_shim.rps.parity`).
 
     Raises:
         FileNotFoundError: no such script.
@@ -97,6 +109,7 @@ def run_script(
         backend_options=dict(backend_options or {}),
         force_no_figure=bool(no_figure),
         force_no_real_time=bool(no_real_time),
+        improved=bool(improved),
     )
-    with _script_context(path, argv), RpsAlias(), settings:
+    with _script_context(path, argv), RpsAlias(examples_folder(path)), settings:
         return runpy.run_path(str(path), run_name="__main__")

@@ -1,10 +1,16 @@
-"""Noise-free versions of the rps 2.x robot sensors.
+"""The rps 2.x robot sensors, with rps's noise (parity) or exact (``--improved``).
 
 rps 2.x simulates, after every step, seven infrared distance sensors per robot (rays
 against line-segment obstacles and the other robots), wheel encoders, an IMU
 (accelerometer, gyro), a magnetometer and a compass heading, each with its noise
-model.  Here they are exact: same geometry, units and array shapes, no noise, no
-dropouts or outliers, and no draws from numpy's global random generator.
+model.  With ``noisy=True`` (the default for 2.x instances in parity mode) the noise is
+rps's and is drawn from numpy's global generator in rps's order, so a seeded script
+sees the same random stream as under rps: per step the distance rays (robot by robot,
+ray by ray, only rays that hit: dropout ``rand``, outlier ``rand`` and ``uniform``, or
+a Gaussian ``randn``), then ``randn(2, N)`` for the encoders, ``randn(3, N)`` each for the
+accelerometer, gyro and magnetometer, and ``randn(N)`` for the compass.  As in rps the
+accelerometer's motion terms are zero (rps stores the new command as the old one before
+differencing).  With ``noisy=False`` the readings are exact and nothing is drawn.
 """
 
 from __future__ import annotations
@@ -33,6 +39,15 @@ IMU_POSITION = np.array([0.0594 - 0.00319, 0.0344628 - 0.0475])  # m, robot fram
 MAGNETOMETER_XY = 6.0712  # uT
 MAGNETOMETER_Z = -39.8594  # uT
 GRAVITY = 9.81
+#: rps 2.x's noise model.
+DISTANCE_SENSOR_ERROR = 0.03  # fraction of the distance (std)
+DISTANCE_SENSOR_DROPOUT_PROB = 0.035
+DISTANCE_SENSOR_OUTLIER_PROB = 0.014
+ENCODER_NOISE_STD = 0.25  # counts, times sqrt(max(|counts|, 1))
+ACCELEROMETER_NOISE_STDS = np.array([0.012929, 0.012127, 0.052979])  # m/s^2
+GYRO_NOISE_STDS = np.array([0.001663, 0.001216, 0.002372])  # rad/s
+MAGNETOMETER_NOISE_STDS = np.array([3.275843, 2.365798, 5.232685])  # uT
+ORIENTATION_NOISE_STD = 0.310830  # degrees
 
 
 def check_obstacles(obstacles: object) -> Array:
@@ -146,9 +161,15 @@ class Gen2Sensors:
     """
 
     def __init__(
-        self, spec: GenerationSpec, number_of_robots: int, obstacles: Array, distance_sensors: bool
+        self,
+        spec: GenerationSpec,
+        number_of_robots: int,
+        obstacles: Array,
+        distance_sensors: bool,
+        noisy: bool = False,
     ) -> None:
         n = number_of_robots
+        self.noisy = noisy
         self.spec = spec
         self.obstacles = obstacles
         self.distance_sensors = distance_sensors
@@ -167,6 +188,8 @@ class Gen2Sensors:
         n = poses.shape[1]
         if self.distance_sensors:
             self.distances = ray_distances(poses, self.obstacles, self.spec.robot_diameter)
+            if self.noisy:
+                self.distances = _noisy_distances(self.distances)
             self.endpoints = ray_endpoints(poses, self.distances)
         counts = (
             wheel_speeds(applied, self.spec)
@@ -175,9 +198,13 @@ class Gen2Sensors:
             * MOTOR_GEAR_RATIO
             / (2.0 * np.pi)
         )
+        if self.noisy:
+            spread = ENCODER_NOISE_STD * np.sqrt(np.maximum(np.abs(counts), 1.0))
+            counts = counts + spread * np.random.randn(*counts.shape)  # noqa: NPY002 - rps's global stream
         self.encoders += np.round(counts)
-        dv = (applied[0] - self._previous[0]) / dt
-        dw = (applied[1] - self._previous[1]) / dt
+        previous = applied if self.noisy else self._previous  # rps differences v with itself
+        dv = (applied[0] - previous[0]) / dt
+        dw = (applied[1] - previous[1]) / dt
         w = applied[1]
         ix, iy = IMU_POSITION
         self.accelerations = np.vstack(
@@ -194,3 +221,27 @@ class Gen2Sensors:
         )
         self.orientations = np.mod(np.degrees(theta), 360.0)
         self._previous = applied.copy()
+        if self.noisy:
+            self.accelerations += ACCELEROMETER_NOISE_STDS[:, None] * np.random.randn(3, n)  # noqa: NPY002 - rps's global stream
+            self.gyros += GYRO_NOISE_STDS[:, None] * np.random.randn(3, n)  # noqa: NPY002 - rps's global stream
+            self.magnetic_fields += MAGNETOMETER_NOISE_STDS[:, None] * np.random.randn(3, n)  # noqa: NPY002 - rps's global stream
+            degrees = theta * (180.0 / np.pi) + ORIENTATION_NOISE_STD * np.random.randn(n)  # noqa: NPY002 - rps's global stream
+            self.orientations = np.mod(degrees, 360.0)
+
+
+def _noisy_distances(exact: Array) -> Array:
+    """rps 2.x's dropout / outlier / Gaussian model on exact readings (-1: no hit)."""
+    out = exact.copy()
+    for i in range(exact.shape[1]):
+        for j in range(exact.shape[0]):
+            d = exact[j, i]
+            if d < 0:
+                continue
+            if np.random.rand() < DISTANCE_SENSOR_DROPOUT_PROB:  # noqa: NPY002 - rps's global stream
+                out[j, i] = -1.0
+            elif np.random.rand() < DISTANCE_SENSOR_OUTLIER_PROB:  # noqa: NPY002 - rps's global stream
+                out[j, i] = np.random.uniform(0, DISTANCE_SENSOR_RANGE)  # noqa: NPY002 - rps's global stream
+            else:
+                noise = DISTANCE_SENSOR_ERROR * d * np.random.randn()  # noqa: NPY002 - rps's global stream
+                out[j, i] = np.clip(d + noise, 0, DISTANCE_SENSOR_RANGE)
+    return out

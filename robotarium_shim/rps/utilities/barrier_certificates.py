@@ -31,6 +31,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from controllers.safety_filter import ClassK, SpeedLimit
+from robotarium_shim.rps.parity import improved
+from robotarium_shim.rps.utilities import _rps_qp
 from robotarium_shim.rps.utilities._certificates import (
     CertificateDesign,
     TwoGainCubic,
@@ -79,6 +81,9 @@ __all__ = [
 
 Certificate = Callable[..., FloatArray]
 
+#: rps 2.x's private QP helper, which its ``sensors/distance_sensor_avoidance.py`` example imports.
+_solve_qp = _rps_qp.solve_qp
+
 #: The arena, ``[x_min, x_max, y_min, y_max]``.
 ARENA = (-1.6, 1.6, -1.0, 1.0)
 #: Default boundary of 2.x's ``create_si_barrier_certificate_with_boundary`` (rps 2.x's value).
@@ -121,6 +126,8 @@ def create_single_integrator_barrier_certificate(
     g = gain(func, "barrier_gain", barrier_gain)
     r = distance(func, "safety_radius", safety_radius, CLASSIC_MIN_RADIUS)
     m = speed(func, "magnitude_limit", magnitude_limit, CLASSIC_MAX_SPEED)
+    if not improved():
+        return _rps_qp.si_certificate("classic", r, g, m, None, func)
     design = CertificateDesign(r, ClassK(g, "cubic"), _classic_si_limit(m), nominal_cap=m)
     return si_certificate(func, design)
 
@@ -147,11 +154,14 @@ def create_single_integrator_barrier_certificate_with_boundary(
     g = gain(func, "barrier_gain", barrier_gain)
     r = distance(func, "safety_radius", safety_radius, CLASSIC_MIN_RADIUS)
     m = speed(func, "magnitude_limit", magnitude_limit, CLASSIC_MAX_SPEED)
+    bounds = boundary(func, boundary_points, r / 2)
+    if not improved():
+        return _rps_qp.si_certificate("classic", r, g, m, np.array(bounds), func)
     design = CertificateDesign(
         r,
         ClassK(g, "cubic"),
         _classic_si_limit(m),
-        boundary=boundary(func, boundary_points, r / 2),
+        boundary=bounds,
         boundary_gain=_boundary_gain(g),
         boundary_margin=r / 2,
         nominal_cap=m,
@@ -193,6 +203,13 @@ def _classic_unicycle(
     l = distance(func, "projection_distance", projection_distance)
     m = speed(func, "magnitude_limit", magnitude_limit, CLASSIC_MAX_SPEED)
     d = r + l
+    bounds = None if boundary_points is None else boundary(func, boundary_points, d / 2)
+    if unsafe_barrier_gain is None and not improved():
+        # classic rps builds its single-integrator certificate with the default speed 0.2
+        si = _rps_qp.si_certificate(
+            "classic", d, g, 0.2, None if bounds is None else np.array(bounds), func
+        )
+        return _rps_qp.unicycle_certificate("classic", si, l, func, obstacles_allowed=False)
     alpha = (
         ClassK(g, "cubic")
         if unsafe_barrier_gain is None
@@ -204,7 +221,7 @@ def _classic_unicycle(
         d,
         alpha,
         limits,
-        boundary=None if boundary_points is None else boundary(func, boundary_points, d / 2),
+        boundary=bounds,
         boundary_gain=_boundary_gain(g),
         boundary_margin=d / 2,
         nominal_cap=m,
@@ -296,6 +313,10 @@ def _gen2_si(
     if with_boundary:
         pts = SI_BOUNDARY_2X if boundary_points is None else boundary_points
         bounds = boundary(func, pts, r / 2)
+    if not improved():
+        return _rps_qp.si_certificate(
+            "2.x", r, g, m, None if bounds is None else np.array(bounds), func
+        )
     design = CertificateDesign(
         r,
         ClassK(g, "cubic"),
@@ -355,6 +376,11 @@ def _gen2_unicycle(
     bounds = None
     if with_boundary:
         bounds = boundary(func, ARENA if boundary_points is None else boundary_points, d / 2)
+    if not improved():
+        si = _rps_qp.si_certificate(
+            "2.x", d, g, m, None if bounds is None else np.array(bounds), func
+        )
+        return _rps_qp.unicycle_certificate("2.x", si, l, func, obstacles_allowed=with_boundary)
     design = CertificateDesign(
         d,
         ClassK(g, "cubic"),

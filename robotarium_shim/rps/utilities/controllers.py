@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robotarium_shim.rps.parity import parity_generation
 from robotarium_shim.rps.utilities._checks import (
     FloatArray,
     as_matrix,
@@ -100,7 +101,9 @@ def _proportional_si(
 
 
 def create_si_position_controller(
-    x_velocity_gain: float = 1, y_velocity_gain: float = 1, velocity_magnitude_limit: float = 0.15
+    x_velocity_gain: float | None = None,
+    y_velocity_gain: float | None = None,
+    velocity_magnitude_limit: float = 0.15,
 ) -> Controller:
     """Build a proportional go-to-point controller for single integrators.
 
@@ -108,15 +111,20 @@ def create_si_position_controller(
     scaled down per robot to a norm of at most ``velocity_magnitude_limit``.
 
     Args:
-        x_velocity_gain: positive gain on the ``x`` error.
-        y_velocity_gain: positive gain on the ``y`` error.
+        x_velocity_gain: positive gain on the ``x`` error; not given: 0.8 when a 2.x
+            script runs in parity mode (rps 2.x), else 1 (classic rps).
+        y_velocity_gain: positive gain on the ``y`` error (default as ``x_velocity_gain``).
         velocity_magnitude_limit: non-negative bound on each command's norm (m/s).
 
     Returns:
         ``si_position_controller(xi, positions) -> dxi`` for ``2xN`` arrays.
     """
+    default_gain = 0.8 if parity_generation() == "2.x" else 1.0
     gains = _si_gains(
-        "create_si_position_controller", x_velocity_gain, y_velocity_gain, velocity_magnitude_limit
+        "create_si_position_controller",
+        default_gain if x_velocity_gain is None else x_velocity_gain,
+        default_gain if y_velocity_gain is None else y_velocity_gain,
+        velocity_magnitude_limit,
     )
 
     def si_position_controller(xi: ArrayLike, positions: ArrayLike) -> FloatArray:

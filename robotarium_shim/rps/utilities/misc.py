@@ -34,6 +34,7 @@ from robotarium_shim.rps.utilities._checks import (
 
 __all__ = [
     "np",
+    "plt",  # noqa: F822 - module __getattr__
     "generate_initial_conditions",
     "generate_initial_poses",
     "generate_random_poses",
@@ -497,3 +498,13 @@ def unique_filename(file_name: str) -> str:
             f"unique_filename: argument 'file_name' must be a string, got {describe(file_name)}"
         )
     return f"{file_name}_{datetime.now().strftime('%Y_%m_%d_%H_%M_%S')}.npy"
+
+
+def __getattr__(name: str) -> Any:
+    """``plt``: classic rps's ``misc`` imports ``matplotlib.pyplot as plt``, and scripts rely on
+    it arriving through ``from rps.utilities.misc import *``; pyplot is imported on first use."""
+    if name == "plt":
+        import matplotlib.pyplot as plt
+
+        return plt
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -23,6 +23,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robotarium_shim.rps.parity import parity_generation
 from robotarium_shim.rps.utilities._checks import FloatArray, as_matrix, as_real, same_columns
 
 __all__ = [
@@ -81,6 +82,41 @@ def _heading_tracking(
     return dxu
 
 
+def _rps_heading_tracking(
+    dxi: FloatArray, theta: FloatArray, gain: float, limit: float, generation: str, reverse: bool
+) -> FloatArray:
+    """The turn-towards-the-request map as each rps generation computes it, quirks included.
+
+    classic: ``w = limit atan2(across, gain along) / (pi/2)`` (the scaled speed in the
+    atan2; a zero request gives ``atan2`` of signed zeros, up to ``2 limit``), and no
+    reversing even under the ``_with_backwards_motion`` name.  2.x: ``atan2(across, along)``
+    with the unscaled speed for the forward map; its backwards map reverses when the
+    request is a quarter turn or more away and uses the scaled speed in the ``atan2``.
+    """
+    cos_t = np.cos(theta)
+    sin_t = np.sin(theta)
+    dxu = np.zeros((2, dxi.shape[1]), dtype=np.float64)
+    if generation == "classic":
+        dxu[0] = gain * (cos_t * dxi[0] + sin_t * dxi[1])
+        dxu[1] = limit * np.arctan2(-sin_t * dxi[0] + cos_t * dxi[1], dxu[0]) / _HALF_PI
+        return dxu
+    if not reverse:
+        along = cos_t * dxi[0] + sin_t * dxi[1]
+        dxu[0] = gain * along
+        dxu[1] = limit * np.arctan2(-sin_t * dxi[0] + cos_t * dxi[1], along) / _HALF_PI
+        return dxu
+    bearing = np.arctan2(dxi[1], dxi[0]) - theta
+    bearing = np.arctan2(np.sin(bearing), np.cos(bearing))
+    forward = (bearing > -_HALF_PI) & (bearing < _HALF_PI)
+    heading = np.where(forward, theta, theta + np.pi)
+    heading = np.arctan2(np.sin(heading), np.cos(heading))
+    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    v = gain * (cos_h * dxi[0] + sin_h * dxi[1])
+    dxu[1] = limit * np.arctan2(-sin_h * dxi[0] + cos_h * dxi[1], v) / _HALF_PI
+    dxu[0] = np.where(forward, v, -v)
+    return dxu
+
+
 def create_si_to_uni_dynamics(
     linear_velocity_gain: float = 1, angular_velocity_limit: float = np.pi
 ) -> DynamicsMap:
@@ -105,10 +141,13 @@ def create_si_to_uni_dynamics(
     func = "create_si_to_uni_dynamics"
     gain = as_real(func, "linear_velocity_gain", linear_velocity_gain, positive=True)
     limit = as_real(func, "angular_velocity_limit", angular_velocity_limit, nonnegative=True)
+    generation = parity_generation()
 
     def si_to_uni_dyn(dxi: ArrayLike, poses: ArrayLike) -> FloatArray:
         """Map ``2xN`` single-integrator velocities at ``3xN`` poses to ``[v; omega]``."""
         velocities, states = _velocity_and_pose("si_to_uni_dyn", dxi, poses)
+        if generation is not None:
+            return _rps_heading_tracking(velocities, states[2], gain, limit, generation, False)
         return _heading_tracking(velocities, states[2], gain, limit, allow_reverse=False)
 
     return si_to_uni_dyn
@@ -139,17 +178,24 @@ def create_si_to_uni_dynamics_with_backwards_motion(
     func = "create_si_to_uni_dynamics_with_backwards_motion"
     gain = as_real(func, "linear_velocity_gain", linear_velocity_gain, positive=True)
     limit = as_real(func, "angular_velocity_limit", angular_velocity_limit, nonnegative=True)
+    generation = parity_generation()
 
     def si_to_uni_dyn(dxi: ArrayLike, poses: ArrayLike) -> FloatArray:
         """Map ``2xN`` velocities at ``3xN`` poses to ``[v; omega]``, reversing if shorter."""
         velocities, states = _velocity_and_pose("si_to_uni_dyn", dxi, poses)
+        if generation is not None:
+            return _rps_heading_tracking(velocities, states[2], gain, limit, generation, True)
         return _heading_tracking(velocities, states[2], gain, limit, allow_reverse=True)
 
     return si_to_uni_dyn
 
 
+_DEFAULT_CAP = object()
+
+
 def create_si_to_uni_mapping(
-    projection_distance: float = 0.05, angular_velocity_limit: float | None = np.pi
+    projection_distance: float = 0.05,
+    angular_velocity_limit: float | None = _DEFAULT_CAP,  # type: ignore[assignment]
 ) -> tuple[DynamicsMap, StateMap]:
     """Build the near-identity ("look-ahead point") diffeomorphism pair.
 
@@ -159,8 +205,9 @@ def create_si_to_uni_mapping(
     Args:
         projection_distance: positive look-ahead distance (m).
         angular_velocity_limit: non-negative cap on ``|omega|`` applied by the
-            dynamics map (classic rps behaviour, default ``pi``), or ``None``
-            for no cap (the 2.x rps map has no cap and no such argument).
+            dynamics map, or ``None`` for no cap.  Not given: ``pi`` (classic rps), but
+            no cap when a 2.x script runs in parity mode (the 2.x map has no cap and no
+            such argument).
 
     Returns:
         ``(si_to_uni_dyn, uni_to_si_states)`` where
@@ -171,6 +218,8 @@ def create_si_to_uni_mapping(
     """
     func = "create_si_to_uni_mapping"
     distance = as_real(func, "projection_distance", projection_distance, positive=True)
+    if angular_velocity_limit is _DEFAULT_CAP:
+        angular_velocity_limit = None if parity_generation() == "2.x" else np.pi
     if angular_velocity_limit is None:
         limit = None
     else:
