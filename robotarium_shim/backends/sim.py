@@ -9,7 +9,13 @@ from vehicles.differential_drive import integrate_unicycle
 
 
 class SimBackend(Backend):
-    """Unicycles integrated with the Robotarium's forward-Euler step."""
+    """Unicycles integrated with the Robotarium's forward-Euler step.
+
+    ``rps_order`` is the generation whose rounding order the step follows (the
+    ``Robotarium`` sets it to its own).
+    """
+
+    rps_order = "classic"
 
     def __init__(self, initial_poses: Array, time_step: float = 0.033) -> None:
         poses = np.array(initial_poses, dtype=np.float64)
@@ -27,4 +33,6 @@ class SimBackend(Backend):
         self._commands = np.array(velocities, dtype=np.float64)
 
     def advance(self) -> None:
-        self._poses = integrate_unicycle(self._poses, self._commands, self.time_step)
+        self._poses = integrate_unicycle(
+            self._poses, self._commands, self.time_step, self.rps_order
+        )

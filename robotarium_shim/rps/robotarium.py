@@ -27,6 +27,7 @@ to it (what runs on the Robotarium itself, see :mod:`robotarium_shim.rps.real_rp
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -36,8 +37,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from robotarium_shim.backends.base import Backend
 from robotarium_shim.backends.registry import create_backend
+from robotarium_shim.backends.sim import SimBackend
 from robotarium_shim.rps import defaults
 from robotarium_shim.rps.generations import GenerationSpec, resolve_generation
+from robotarium_shim.rps import sensors
 from robotarium_shim.rps.reports import classic_report, gen2_report
 from robotarium_shim.rps.sensors import (
     CENTER_OFFSET,
@@ -45,6 +48,7 @@ from robotarium_shim.rps.sensors import (
     DISTANCE_SENSORS_ORIENTATION,
     ENCODER_COUNTS_PER_REVOLUTION,
     MOTOR_GEAR_RATIO,
+    NOISE_CONSTANTS,
     Gen2Sensors,
     check_obstacles,
 )
@@ -169,6 +173,8 @@ class Robotarium:
             raise ValueError(
                 f"backend drives {self.backend.number_of_robots} robots, number_of_robots is {n}"
             )
+        if isinstance(self.backend, SimBackend):
+            self.backend.rps_order = spec.name
         self._unicycle = np.array([k == "unicycle" for k in self.backend.kinds()], dtype=bool)
         self._set_constants()
 
@@ -262,6 +268,8 @@ class Robotarium:
         self.DISTANCE_SENSORS_ORIENTATION = DISTANCE_SENSORS_ORIENTATION.copy()
         self.ENCODER_COUNTS_PER_REVOLUTION = ENCODER_COUNTS_PER_REVOLUTION
         self.MOTOR_GEAR_RATIO = MOTOR_GEAR_RATIO
+        for name in NOISE_CONSTANTS:  # rps 2.x's noise model, which scripts read
+            setattr(self, name, copy.copy(getattr(sensors, name)))
         self.MAX_WHEEL_VELOCITY = s.max_wheel_velocity
         self.MAX_ANGULAR_VELOCITY = s.max_angular_velocity
         if s.name == "classic":

@@ -111,5 +111,22 @@ def run_script(
         force_no_real_time=bool(no_real_time),
         improved=bool(improved),
     )
-    with _script_context(path, argv), RpsAlias(examples_folder(path)), settings:
+    compat = _numpy_aliases() if generation == "classic" else contextlib.nullcontext()
+    with _script_context(path, argv), RpsAlias(examples_folder(path)), settings, compat:
         return runpy.run_path(str(path), run_name="__main__")
+
+
+@contextlib.contextmanager
+def _numpy_aliases() -> Iterator[None]:
+    """``np.mat`` for the run of a classic script: classic rps's examples build their
+    initial conditions with it, and NumPy 2 removed it (``np.asmatrix`` is the same)."""
+    import numpy as np
+
+    added = not hasattr(np, "mat")
+    if added:
+        np.mat = np.asmatrix  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        if added:
+            del np.mat

@@ -28,7 +28,8 @@ def wheel_speeds(commands: Array, spec: GenerationSpec) -> Array:
     """Left and right wheel speeds (rad/s), ``2xN``, of ``2xN`` commands ``[v; w]``."""
     r, L = spec.wheel_radius, spec.base_length
     v, w = commands[0], commands[1]
-    return np.vstack(((2.0 * v - L * w) / (2.0 * r), (2.0 * v + L * w) / (2.0 * r)))
+    # rps's own rounding order (both generations): (1 / 2r) (2 v -+ L w)
+    return np.vstack(((1 / (2 * r)) * (2 * v - L * w), (1 / (2 * r)) * (2 * v + L * w)))
 
 
 def saturate_wheels(commands: Array, spec: GenerationSpec, unicycle: NDArray[np.bool_]) -> Array:

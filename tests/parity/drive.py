@@ -98,6 +98,8 @@ def instrument(cls: Any, record: dict[str, Any], max_steps: int, is_2x: Any) -> 
     def step(self: Any) -> None:
         if record.get("steps", 0) >= max_steps:
             raise StepLimit(f"stopped after {max_steps} steps")
+        if "trace" in record:
+            record["trace"].append(_poses(self))
         original_step(self)
         record["steps"] = record.get("steps", 0) + 1
 
@@ -133,11 +135,13 @@ def _run(script: Path, record: dict[str, Any], runner: Any) -> None:
         record["traceback"] = traceback.format_exc(limit=-4)
 
 
-def run_real(script: Path, max_steps: int) -> dict[str, Any]:
+def run_real(script: Path, max_steps: int, trace: list | None = None) -> dict[str, Any]:
     """Run ``script`` against the installed real rps."""
     import rps.robotarium as real
 
     record: dict[str, Any] = {"finished": False}
+    if trace is not None:
+        record["trace"] = trace
     gen2 = hasattr(real.Robotarium, "debug")
     instrument(real.Robotarium, record, max_steps, lambda self, kw: gen2)
 
@@ -160,12 +164,16 @@ def _finish(record: dict[str, Any]) -> dict[str, Any]:
     return record
 
 
-def run_shim(script: Path, max_steps: int, improved: bool) -> dict[str, Any]:
+def run_shim(
+    script: Path, max_steps: int, improved: bool, trace: list | None = None
+) -> dict[str, Any]:
     """Run ``script`` through ``hetcov robotarium run``'s machinery (headless, not paced)."""
     from robotarium_shim.rps import robotarium as shim
     from robotarium_shim.rps.script_runner import run_script
 
     record: dict[str, Any] = {"finished": False}
+    if trace is not None:
+        record["trace"] = trace
 
     def is_2x(self: Any, kwargs: dict[str, Any]) -> bool:
         from robotarium_shim.rps import defaults
@@ -188,14 +196,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target", choices=("real", "shim"), required=True)
     parser.add_argument("--max-steps", type=int, default=60000)
     parser.add_argument("--improved", action="store_true")
+    parser.add_argument("--trace", type=Path, help="save the poses before every step (.npy)")
     args = parser.parse_args(argv)
     _quiet_canvas()
     script = args.script.resolve()
+    trace = [] if args.trace else None
     if args.target == "real":
-        record = run_real(script, args.max_steps)
+        record = run_real(script, args.max_steps, trace)
     else:
-        record = run_shim(script, args.max_steps, args.improved)
+        record = run_shim(script, args.max_steps, args.improved, trace)
     record.pop("robotarium", None)
+    if args.trace:
+        import numpy as np
+
+        np.save(args.trace, np.array(record.pop("trace")))
     sys.stdout.flush()
     print("\nPARITY-RESULT " + json.dumps(record, sort_keys=True))
     return 0

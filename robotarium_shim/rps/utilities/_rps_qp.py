@@ -80,15 +80,17 @@ def _pair_rows(x: FloatArray, radius: float, gain: float, generation: str):
     diff = x[:, i] - x[:, j]
     if generation == "classic":
         h = (diff[0] * diff[0] + diff[1] * diff[1]) - np.power(radius, 2)
-    else:
-        h = np.einsum("ij,ij->j", diff, diff) - radius**2
+    else:  # rps 2.x: np.dot per pair, then a scalar cube
+        h = np.array([np.dot(diff[:, k], diff[:, k]) - radius**2 for k in range(i.size)])
     a = np.zeros((i.size, 2 * n))
     rows = np.arange(i.size)
     a[rows, 2 * i] = -2 * diff[0]
     a[rows, 2 * i + 1] = -2 * diff[1]
     a[rows, 2 * j] = 2 * diff[0]
     a[rows, 2 * j + 1] = 2 * diff[1]
-    return a, gain * np.power(h, 3)
+    if generation == "classic":
+        return a, gain * np.power(h, 3)
+    return a, np.array([gain * (hk**3) for hk in h])
 
 
 def _boundary_rows(x: FloatArray, radius: float, gain: float, bp: FloatArray, generation: str):
@@ -108,10 +110,11 @@ def _boundary_rows(x: FloatArray, radius: float, gain: float, bp: FloatArray, ge
     else:
         low_y = x[1] - bp[2] - half
         low_x = x[0] - bp[0] - half
-    b[4 * k] = 0.4 * gain * (bp[3] - half - x[1]) ** 3
-    b[4 * k + 1] = 0.4 * gain * low_y**3
-    b[4 * k + 2] = 0.4 * gain * (bp[1] - half - x[0]) ** 3
-    b[4 * k + 3] = 0.4 * gain * low_x**3
+    for m in range(n):  # scalar cubes, as rps evaluates them
+        b[4 * m] = 0.4 * gain * (bp[3] - half - x[1, m]) ** 3
+        b[4 * m + 1] = 0.4 * gain * low_y[m] ** 3
+        b[4 * m + 2] = 0.4 * gain * (bp[1] - half - x[0, m]) ** 3
+        b[4 * m + 3] = 0.4 * gain * low_x[m] ** 3
     return a, b
 
 
@@ -180,16 +183,24 @@ def unicycle_certificate(
 
     2.x's ``_with_boundary`` version appends obstacle points as extra still robots.
     """
+    from robotarium_shim.rps import defaults
     from robotarium_shim.rps.utilities.transformations import (
         create_si_to_uni_mapping,
         create_uni_to_si_dynamics,
+        create_uni_to_si_mapping,
     )
 
-    si_to_uni, uni_to_si_states = create_si_to_uni_mapping(
-        projection_distance=projection_distance,
-        angular_velocity_limit=np.pi if generation == "classic" else None,
-    )
-    uni_to_si = create_uni_to_si_dynamics(projection_distance=projection_distance)
+    with defaults.using(generation=generation):  # that generation's maps and rounding
+        if generation == "classic":
+            si_to_uni, uni_to_si_states = create_si_to_uni_mapping(
+                projection_distance=projection_distance, angular_velocity_limit=np.pi
+            )
+            uni_to_si = create_uni_to_si_dynamics(projection_distance=projection_distance)
+        else:
+            si_to_uni, uni_to_si_states = create_si_to_uni_mapping(
+                projection_distance=projection_distance
+            )
+            uni_to_si = create_uni_to_si_mapping(projection_distance=projection_distance)[0]
 
     def barrier_unicycle(dxu: FloatArray, x: FloatArray, obstacles: object = None) -> FloatArray:
         dxu = as_matrix(func, "dxu", dxu, rows=2, meaning="2xN [v; w]")

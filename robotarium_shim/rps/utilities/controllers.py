@@ -119,7 +119,8 @@ def create_si_position_controller(
     Returns:
         ``si_position_controller(xi, positions) -> dxi`` for ``2xN`` arrays.
     """
-    default_gain = 0.8 if parity_generation() == "2.x" else 1.0
+    rps_2x = parity_generation() == "2.x"
+    default_gain = 0.8 if rps_2x else 1.0
     gains = _si_gains(
         "create_si_position_controller",
         default_gain if x_velocity_gain is None else x_velocity_gain,
@@ -133,6 +134,12 @@ def create_si_position_controller(
         current = as_matrix(func, "xi", xi, rows=2, meaning="2xN [x; y]")
         goal = as_matrix(func, "positions", positions, rows=2, meaning="2xN [x; y]")
         same_columns(func, ("xi", current), ("positions", goal))
+        if rps_2x:  # rps 2.x's rounding: diag(gains) @ error, then limit * dx / |dx|
+            dx = np.diag(gains[:2]) @ (goal - current)
+            norms = np.linalg.norm(dx, axis=0)
+            fast = norms > gains[2]
+            dx[:, fast] = gains[2] * dx[:, fast] / norms[fast]
+            return dx
         return _proportional_si(current, goal, *gains)
 
     return si_position_controller
@@ -300,9 +307,13 @@ def create_pose_controller_clf(
     radius = as_real(func, "wheel_radius", wheel_radius, positive=True, allow_inf=False)
     axle = as_real(func, "base_length", base_length, positive=True, allow_inf=False)
 
+    rps_order = parity_generation() is not None
+
     def controller_clf(states: ArrayLike, poses: ArrayLike) -> FloatArray:
         """Return ``2xN`` wheel-limited commands driving ``3xN`` unicycles to ``3xN`` poses."""
         current, goal = _unicycle_inputs("controller_clf", states, poses, 3, "poses")
+        if rps_order:
+            return _clf_in_rps_order(current, goal, gamma, k, h, wheel_limit, radius, axle)
         dxu = _clf_pose_commands(current, goal, gamma, k, h, small_alpha=np.nextafter(1e-6, 0))
         left = (dxu[0] - dxu[1] * axle / 2) / radius
         right = (dxu[0] + dxu[1] * axle / 2) / radius
@@ -312,6 +323,39 @@ def create_pose_controller_clf(
         return dxu
 
     return controller_clf
+
+
+def _clf_in_rps_order(
+    current: FloatArray,
+    goal: FloatArray,
+    gamma: float,
+    k: float,
+    h: float,
+    wheel_limit: float,
+    radius: float,
+    axle: float,
+) -> FloatArray:
+    """The law of :func:`_clf_pose_commands` with rps 2.x's wheel scaling, evaluated robot by
+    robot in rps 2.x's order of floating-point operations (rotation and wheel maps as 2x2
+    matrix products).  Robots that keep circling their goal make long runs of this
+    controller chaotic, so parity needs the same rounding, not just the same formula."""
+    to_wheels = np.linalg.inv(np.array([[radius / 2, radius / 2], [-radius / axle, radius / axle]]))
+    dxu = np.zeros((2, current.shape[1]))
+    for i in range(current.shape[1]):
+        heading = goal[2, i]
+        c, s = np.cos(-heading), np.sin(-heading)
+        local = np.array([[c, -s], [s, c]]) @ (goal[:2, i] - current[:2, i])
+        distance = np.linalg.norm(local)
+        bearing = np.arctan2(local[1], local[0])
+        alpha = _wrap(bearing - (current[2, i] - heading))
+        cos_a, sin_a = np.cos(alpha), np.sin(alpha)
+        dxu[0, i] = gamma * distance * cos_a
+        sinc = 1.0 if np.abs(alpha) < 1e-6 else sin_a / alpha
+        dxu[1, i] = k * alpha + gamma * (cos_a * sinc) * (alpha + h * bearing)
+        fastest = np.max(np.abs(to_wheels @ dxu[:, i]))
+        if fastest > wheel_limit:
+            dxu[:, i] = dxu[:, i] * (wheel_limit / fastest)
+    return dxu
 
 
 def _check_approach_state(func: str, name: str, value: Any, count: int) -> Any:

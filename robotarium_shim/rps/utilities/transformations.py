@@ -82,6 +82,26 @@ def _heading_tracking(
     return dxu
 
 
+def _per_robot_2x(theta: FloatArray, vectors: FloatArray, matrix: Callable) -> FloatArray:
+    """rps 2.x's robot-by-robot ``matrix(c, s) @ vector`` (its rounding order)."""
+    out = np.zeros((2, vectors.shape[1]))
+    for i in range(vectors.shape[1]):
+        out[:, i] = matrix(np.cos(theta[i]), np.sin(theta[i])) @ vectors[:, i]
+    return out
+
+
+def _si_to_uni_2x(dxi: FloatArray, theta: FloatArray, distance: float) -> FloatArray:
+    """rps 2.x's look-ahead map ``T R dxi`` with ``T = diag(1, 1/d)``, ``R`` world to body."""
+    t = np.array([[1, 0], [0, 1 / distance]])
+    return _per_robot_2x(theta, dxi, lambda c, s: t @ np.array([[c, s], [-s, c]]))
+
+
+def _uni_to_si_2x(dxu: FloatArray, theta: FloatArray, distance: float) -> FloatArray:
+    """rps 2.x's inverse look-ahead map ``R T dxu`` with ``T = diag(1, d)``."""
+    t = np.array([[1, 0], [0, distance]])
+    return _per_robot_2x(theta, dxu, lambda c, s: np.array([[c, -s], [s, c]]) @ t)
+
+
 def _rps_heading_tracking(
     dxi: FloatArray, theta: FloatArray, gain: float, limit: float, generation: str, reverse: bool
 ) -> FloatArray:
@@ -101,9 +121,12 @@ def _rps_heading_tracking(
         dxu[1] = limit * np.arctan2(-sin_t * dxi[0] + cos_t * dxi[1], dxu[0]) / _HALF_PI
         return dxu
     if not reverse:
-        along = cos_t * dxi[0] + sin_t * dxi[1]
-        dxu[0] = gain * along
-        dxu[1] = limit * np.arctan2(-sin_t * dxi[0] + cos_t * dxi[1], along) / _HALF_PI
+        for i in range(dxi.shape[1]):
+            forward = np.array([cos_t[i], sin_t[i]])
+            along = np.dot(forward, dxi[:, i])
+            dxu[0, i] = gain * along
+            across = np.dot(np.array([-sin_t[i], cos_t[i]]), dxi[:, i])
+            dxu[1, i] = limit * np.arctan2(across, along) / _HALF_PI
         return dxu
     bearing = np.arctan2(dxi[1], dxi[0]) - theta
     bearing = np.arctan2(np.sin(bearing), np.cos(bearing))
@@ -218,8 +241,9 @@ def create_si_to_uni_mapping(
     """
     func = "create_si_to_uni_mapping"
     distance = as_real(func, "projection_distance", projection_distance, positive=True)
+    rps_2x = parity_generation() == "2.x"
     if angular_velocity_limit is _DEFAULT_CAP:
-        angular_velocity_limit = None if parity_generation() == "2.x" else np.pi
+        angular_velocity_limit = None if rps_2x else np.pi
     if angular_velocity_limit is None:
         limit = None
     else:
@@ -228,6 +252,8 @@ def create_si_to_uni_mapping(
     def si_to_uni_dyn(dxi: ArrayLike, poses: ArrayLike) -> FloatArray:
         """Map ``2xN`` look-ahead-point velocities at ``3xN`` poses to ``[v; omega]``."""
         velocities, states = _velocity_and_pose("si_to_uni_dyn", dxi, poses)
+        if rps_2x and limit is None:
+            return _si_to_uni_2x(velocities, states[2], distance)
         cos_t = np.cos(states[2])
         sin_t = np.sin(states[2])
         dxu = np.empty((2, velocities.shape[1]), dtype=np.float64)
@@ -294,12 +320,15 @@ def create_uni_to_si_mapping(projection_distance: float = 0.05) -> tuple[Dynamic
     """
     func = "create_uni_to_si_mapping"
     distance = as_real(func, "projection_distance", projection_distance, positive=True)
+    rps_2x = parity_generation() == "2.x"  # a 2.x-only name: its rounding in parity mode
 
     def uni_to_si_dyn(dxu: ArrayLike, states: ArrayLike) -> FloatArray:
         """Map ``2xN`` commands ``[v; omega]`` at ``3xN`` states to look-ahead velocities."""
         commands, poses = _velocity_and_pose(
             "uni_to_si_dyn", dxu, states, dxi_name="dxu", poses_name="states"
         )
+        if rps_2x:
+            return _uni_to_si_2x(commands, poses[2], distance)
         return _look_ahead_velocity(commands, poses[2], distance)
 
     def si_to_uni_states(uni_states: ArrayLike, si_states: ArrayLike) -> FloatArray:
