@@ -38,9 +38,8 @@ from numpy.typing import ArrayLike, NDArray
 from robotarium_shim.backends.base import Backend
 from robotarium_shim.backends.registry import create_backend
 from robotarium_shim.backends.sim import SimBackend
-from robotarium_shim.rps import defaults
+from robotarium_shim.rps import defaults, sensors
 from robotarium_shim.rps.generations import GenerationSpec, resolve_generation
-from robotarium_shim.rps import sensors
 from robotarium_shim.rps.reports import classic_report, gen2_report
 from robotarium_shim.rps.sensors import (
     CENTER_OFFSET,

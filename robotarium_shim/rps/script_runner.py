@@ -122,11 +122,12 @@ def _numpy_aliases() -> Iterator[None]:
     initial conditions with it, and NumPy 2 removed it (``np.asmatrix`` is the same)."""
     import numpy as np
 
-    added = not hasattr(np, "mat")
+    name = "mat"
+    added = not hasattr(np, name)
     if added:
-        np.mat = np.asmatrix  # type: ignore[attr-defined]
+        setattr(np, name, np.asmatrix)
     try:
         yield
     finally:
         if added:
-            del np.mat
+            delattr(np, name)
