@@ -27,6 +27,9 @@ to it (what runs on the Robotarium itself, see :mod:`robotarium_shim.rps.real_rp
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import sys
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -36,7 +39,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from robotarium_shim.backends.base import Backend
 from robotarium_shim.backends.registry import create_backend
-from robotarium_shim.rps import defaults
+from robotarium_shim.backends.sim import SimBackend
+from robotarium_shim.rps import defaults, sensors
 from robotarium_shim.rps.generations import GenerationSpec, resolve_generation
 from robotarium_shim.rps.reports import classic_report, gen2_report
 from robotarium_shim.rps.sensors import (
@@ -45,6 +49,7 @@ from robotarium_shim.rps.sensors import (
     DISTANCE_SENSORS_ORIENTATION,
     ENCODER_COUNTS_PER_REVOLUTION,
     MOTOR_GEAR_RATIO,
+    NOISE_CONSTANTS,
     Gen2Sensors,
     check_obstacles,
 )
@@ -87,6 +92,9 @@ class Robotarium:
         backend: ``"sim"`` (default), ``"rps"``, a registered backend name or a
             :class:`Backend` instance.
         backend_options: keyword arguments for a named backend's factory.
+        arena: hetcov only (not in rps): ``(x_min, x_max, y_min, y_max)`` of an arena other
+            than the Robotarium's, for teams it does not hold (the ``swarm`` scenarios); the
+            boundary check and the figure use it and the 50-robot limit is lifted.
 
     Raises:
         TypeError: an argument of the wrong kind.
@@ -121,6 +129,7 @@ class Robotarium:
         generation: str = "auto",
         backend: str | Backend | None = None,
         backend_options: Mapping[str, Any] | None = None,
+        arena: tuple[float, float, float, float] | None = None,
     ) -> None:
         given2 = {
             "use_distance_sensors": use_distance_sensors,
@@ -143,6 +152,8 @@ class Robotarium:
         spec = resolve_generation(
             generation, [k for k, v in given2.items() if v is not None], run.generation
         )
+        if arena is not None:
+            spec = _with_arena(spec, arena)
         n = _check_count(number_of_robots, spec)
         target = _check_initial_conditions(initial_conditions, n)
         self.spec: GenerationSpec = spec
@@ -169,6 +180,8 @@ class Robotarium:
             raise ValueError(
                 f"backend drives {self.backend.number_of_robots} robots, number_of_robots is {n}"
             )
+        if isinstance(self.backend, SimBackend):
+            self.backend.rps_order = spec.name
         self._unicycle = np.array([k == "unicycle" for k in self.backend.kinds()], dtype=bool)
         self._set_constants()
 
@@ -180,7 +193,9 @@ class Robotarium:
         self._checked_poses_already = False
         self._previous_render_time = time.perf_counter()
         self.initializing = False
-        self._sensors = Gen2Sensors(spec, n, segments, self.use_distance_sensors)
+        self._sensors = Gen2Sensors(
+            spec, n, segments, self.use_distance_sensors, noisy=gen2 and not run.improved
+        )
         self._figure = None
         self.figure = self.axes = self._fig = self._axes_handle = None
         if self.show_figure:
@@ -260,6 +275,8 @@ class Robotarium:
         self.DISTANCE_SENSORS_ORIENTATION = DISTANCE_SENSORS_ORIENTATION.copy()
         self.ENCODER_COUNTS_PER_REVOLUTION = ENCODER_COUNTS_PER_REVOLUTION
         self.MOTOR_GEAR_RATIO = MOTOR_GEAR_RATIO
+        for name in NOISE_CONSTANTS:  # rps 2.x's noise model, which scripts read
+            setattr(self, name, copy.copy(getattr(sensors, name)))
         self.MAX_WHEEL_VELOCITY = s.max_wheel_velocity
         self.MAX_ANGULAR_VELOCITY = s.max_angular_velocity
         if s.name == "classic":
@@ -476,6 +493,19 @@ def _check_bool(name: str, value: object) -> None:
 def _check_optional_bool(name: str, value: object) -> None:
     if value is not None:
         _check_bool(name, value)
+
+
+def _with_arena(spec: GenerationSpec, arena: object) -> GenerationSpec:
+    """``spec`` with its bounds replaced by ``arena`` and no robot limit."""
+    try:
+        bounds = tuple(float(v) for v in arena)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise TypeError(f"arena must be (x_min, x_max, y_min, y_max), got {arena!r}") from None
+    if len(bounds) != 4 or not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
+        raise ValueError(
+            f"arena must be (x_min, x_max, y_min, y_max) with min < max, got {arena!r}"
+        )
+    return dataclasses.replace(spec, bounds=bounds, max_robots=sys.maxsize)
 
 
 def _check_count(value: object, spec: GenerationSpec) -> int:
