@@ -36,7 +36,8 @@ _MESSAGE_IDS = (0, 1, 24, 30, 32, 33, 74, 148, 193, 242, 245, 9999)
 _INTERVALS = (-1.0, 0.0, 1.0, 5_000.0, 100_000.0, 1e6, 3e9, 1e30, -math.inf, math.nan)
 """``param2`` of MAV_CMD_SET_MESSAGE_INTERVAL: disable, default, fast, slow, absurd."""
 _MESSAGE_COMMANDS = (510, 511, 512)  # GET/SET_MESSAGE_INTERVAL, REQUEST_MESSAGE
-_TYPE_MASKS = (0x0DC7, 0x09C7, 0x05C7, 0x0DF8, 0x0000, 0xFFFF)
+# Copter velocity masks, then Rover's (velocity + yaw rate, velocity, yaw, yaw rate), others.
+_TYPE_MASKS = (0x0DC7, 0x09C7, 0x05C7, 0x05E7, 0x0DE7, 0x09FF, 0x05FF, 0x0DF8, 0x0000, 0xFFFF)
 _FIELD = re.compile(r"(\d*)([a-zA-Z])")
 
 
