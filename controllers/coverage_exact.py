@@ -82,7 +82,7 @@ MASS_RTOL = 1e-7
 #: (:mod:`controllers.component_screening`); the paper's two targets are integrated whole.
 SCREEN_FROM = 3
 #: Cells x pieces below which the incidence product is dense (above: sparse).
-_DENSE_INCIDENCE = 40_000
+_DENSE_INCIDENCE = 20_000
 
 
 class CoverageNumericsError(RuntimeError):
