@@ -15,10 +15,12 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from controllers.coverage import DEFAULT_MASS_FLOOR
 from controllers.tracking import DISTANCE_MODES
 from controllers.unicycle import GRITSBOT, TIME_STEP, DifferentialDriveParams
+from controllers.variants import CUSTOM, VARIANT_FLAGS, VARIANTS, variant_of
 
 PLATFORM_FIELDS = tuple(f.name for f in fields(DifferentialDriveParams))
 
@@ -221,6 +223,10 @@ class TrackingConfig:
 
 @dataclass(frozen=True)
 class ControllerConfig:
+    """The controller's settings; ``variant`` names the flags ``neumann_terms``,
+    ``centroid_rate``, ``equal_weights`` and ``zones_for_all`` (:mod:`controllers.variants`;
+    ``"custom"`` when they match no variant)."""
+
     kappa: float
     neumann_terms: int
     weight_gain: float
@@ -228,6 +234,9 @@ class ControllerConfig:
     grid_resolution: float
     mass_floor: float
     centroid_rate: bool
+    equal_weights: bool = False
+    zones_for_all: bool = False
+    variant: str = "paper"
 
 
 @dataclass(frozen=True)
@@ -278,6 +287,17 @@ class Scenario:
     @property
     def n_targets(self) -> int:
         return len(self.targets)
+
+    def sensing_weights(self) -> NDArray[np.float64]:
+        """``f_pc(r_i) = weight_gain r_i``, the weights of (16) and (17)."""
+        radii = np.array([r.sensing_radius for r in self.robots], dtype=np.float64)
+        return self.controller.weight_gain * radii
+
+    def partition_weights(self) -> NDArray[np.float64]:
+        """The weights the controller partitions with: :meth:`sensing_weights`, or with
+        ``equal_weights`` their mean for every robot (ordinary Voronoi cells)."""
+        w = self.sensing_weights()
+        return np.full_like(w, w.mean()) if self.controller.equal_weights else w
 
     def zone(self, name: str) -> ZoneConfig:
         for z in self.zones:
@@ -393,12 +413,11 @@ def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
     c = top.table("controller")
     controller = ControllerConfig(
         kappa=c.positive("kappa"),
-        neumann_terms=c.integer("neumann_terms", 1, minimum=0),
         weight_gain=c.positive("weight_gain"),
         coverage_method=c.string("coverage_method", "exact", choices=("grid", "exact")),
         grid_resolution=c.positive("grid_resolution", 0.01),
         mass_floor=c.positive("mass_floor", DEFAULT_MASS_FLOOR),
-        centroid_rate=c.boolean("centroid_rate", True),
+        **_variant_flags(c),
     )
     c.finish()
 
@@ -429,6 +448,8 @@ def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
     )
     s.finish()
 
+    if controller.zones_for_all:
+        robots = _zones_for_all(robots)
     seen: dict[tuple[float, float], int] = {}
     for k, r in enumerate(robots):
         where = r.initial_pose[:2]
@@ -458,6 +479,54 @@ def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
         safety=safety,
         run=run,
     )
+
+
+def _variant_flags(c: _Fields) -> dict[str, Any]:
+    """``variant`` and the flags it names from a ``[controller]`` table: without
+    ``variant``, each flag as given (default: the paper's) and the variant they match; with
+    it, the variant's flags, and a flag given with another value is an error."""
+    named = "variant" in c.data
+    name = c.string("variant", "paper", choices=tuple(VARIANTS))
+    preset = VARIANTS[name].flags()
+    flags = {
+        key: c.integer(key, preset[key], minimum=0)
+        if key == "neumann_terms"
+        else c.boolean(key, preset[key])
+        for key in VARIANT_FLAGS
+    }
+    if named:
+        for key in VARIANT_FLAGS:
+            if flags[key] != preset[key]:
+                raise ScenarioError(
+                    f"{c._name(key)}: variant {name!r} sets {preset[key]!r}, got "
+                    f"{flags[key]!r} (give the variant or the field, not both)"
+                )
+    return flags | {"variant": name if named else variant_of(flags)}
+
+
+def _zones_for_all(robots: Sequence[RobotConfig]) -> list[RobotConfig]:
+    """Every robot keeping out of every zone that any robot keeps out of."""
+    every: list[str] = []
+    for r in robots:
+        every += [z for z in r.zones if z not in every]
+    return [replace(r, zones=tuple(every)) for r in robots]
+
+
+def with_variant(scenario: Scenario, name: str) -> Scenario:
+    """``scenario`` run by the controller variant ``name`` (:data:`controllers.variants.VARIANTS`):
+    its ``[controller]`` flags replaced by the variant's, and with ``zones_for_all`` every
+    robot keeping out of every robot's zones.
+
+    Raises:
+        ScenarioError: ``name`` is no variant.
+    """
+    if name not in VARIANTS:
+        raise ScenarioError(f"variant: must be one of {list(VARIANTS)}, got {name!r}")
+    controller = replace(scenario.controller, variant=name, **VARIANTS[name].flags())
+    robots = scenario.robots
+    if controller.zones_for_all:
+        robots = tuple(_zones_for_all(robots))
+    return replace(scenario, controller=controller, robots=robots)
 
 
 def draw_priors(scenario: Scenario, rng: np.random.Generator) -> Scenario:
@@ -526,7 +595,11 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
             "min_noise_distance": tr.min_noise_distance,
             "noise_distance": tr.noise_distance,
         },
-        "controller": table(scenario.controller),
+        "controller": {
+            k: v
+            for k, v in table(scenario.controller).items()
+            if not (k == "variant" and v == CUSTOM)  # flags matching no variant: as they are
+        },
         "safety": table(sf) | {"pair_cutoff": "none" if cutoff is None else cutoff},
         "run": table(scenario.run),
     }

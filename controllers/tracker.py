@@ -108,8 +108,9 @@ class CoverageTracker:
         dt: float,
         settings: ControllerConfig,
     ) -> None:
-        """``settings``: kappa, N_l and the coverage method of (39) (a scenario's
-        ``[controller]`` table; ``weight_gain`` is already in ``weights``)."""
+        """``settings``: kappa, N_l, dc/dt on or off and the coverage method of (39) (a
+        scenario's ``[controller]`` table, its variant resolved: ``weight_gain`` and
+        ``equal_weights`` are already in ``weights``, ``zones_for_all`` in ``safety``)."""
         self.weights = np.asarray(weights, dtype=np.float64)
         self.domain = tuple(float(v) for v in domain)
         self.kalman = kalman
@@ -184,16 +185,15 @@ class CoverageTracker:
         ]
         pair = PairBarrier(sc.pair_distance, ClassK(sc.pair_gain, sc.pair_class_k), sc.pair_cutoff)  # type: ignore[arg-type]
         safety = SafetyFilter(zones, limits, pair, dt=pf.time_step, solver=qp_solver)
-        c = scenario.controller
         return cls(
-            weights=c.weight_gain * np.array([r.sensing_radius for r in scenario.robots]),
+            weights=scenario.partition_weights(),  # f_pc(r), or equal (controllers/variants.py)
             domain=a.bounds,
             kalman=kalman,
             safety=safety,
             drives=drives,
             platform=platform,
             dt=pf.time_step,
-            settings=c,
+            settings=scenario.controller,
         )
 
     @property

@@ -64,11 +64,13 @@ def _run(args: argparse.Namespace) -> int:
 
     if not args.show:
         matplotlib.use("Agg")
-    from controllers.config import team_fit_warnings
+    from controllers.config import team_fit_warnings, with_variant
     from robotarium_shim.app.experiment import OutputError, run_experiment
     from robotarium_shim.app.scenario_io import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.variant is not None:
+        scenario = with_variant(scenario, args.variant)
     if args.vehicle and args.backend == "sim":
         print("hetcov: --vehicle needs --backend mavlink or mixed", file=sys.stderr)
         return 2
@@ -302,6 +304,25 @@ def _robotarium_check(args: argparse.Namespace) -> int:
     return _check(args.folder, args)
 
 
+def variants_help() -> str:
+    """One line per controller variant: its name and the equation it drops."""
+    from controllers.variants import VARIANTS
+
+    return "; ".join(f"{name}: {v.description}" for name, v in VARIANTS.items())
+
+
+def _add_variant_option(parser: argparse.ArgumentParser) -> None:
+    from controllers.variants import VARIANTS
+
+    parser.add_argument(
+        "--variant",
+        choices=tuple(VARIANTS),
+        default=None,
+        help="controller variant (default: the scenario's [controller] variant). "
+        + variants_help(),
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hetcov",
@@ -323,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--out", type=Path, default=Path("hetcov-out"), help="output folder (default: ./hetcov-out)"
     )
+    _add_variant_option(run)
     run.add_argument("--show", action="store_true", help="open a live matplotlib window")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--backend", choices=("sim", "mavlink", "mixed"), default="sim",

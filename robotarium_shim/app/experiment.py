@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.config import Scenario, draw_priors
+from controllers.coverage import coverage_state
 from controllers.tracker import CoverageTracker, measurement_model, zone_from_config
 from robotarium_shim.app.atomic import replacing
 from robotarium_shim.app.progress import Progress
@@ -68,9 +69,12 @@ class RunLog:
     def __len__(self) -> int:
         return len(self.cost)
 
-    def record(self, poses: Array, truth: Array, estimates, measurements, out_k) -> None:
+    def record(
+        self, poses: Array, truth: Array, estimates, measurements, out_k, cost: float
+    ) -> None:
         """Append one step: the poses it started from, the true target states, the filter's
-        posteriors, who measured whom, and what the controller produced (``StepOutput``)."""
+        posteriors, who measured whom, what the controller produced (``StepOutput``) and
+        the cost (17) (:func:`sensing_cost`)."""
         n = poses.shape[0]
         self.poses.append(poses)
         self.points.append(out_k.points)
@@ -81,7 +85,7 @@ class RunLog:
         for m in measurements:
             measured[m.target, m.robot] = True
         self.measured.append(measured)
-        self.cost.append(out_k.coverage.cost)
+        self.cost.append(float(cost))
         self.centroids.append(out_k.coverage.centroids)
         self.u_nominal.append(out_k.u_nominal)
         self.u_safe.append(out_k.u_safe)
@@ -155,7 +159,7 @@ def compute_metrics(
             after = _after(k, NEES_FROM)
             e, s = np.abs(err[after, n_t]), sig[after, n_t]
             within.append(float(np.mean(e <= 2.0 * s)))
-            last = err[-200:, n_t]
+            last = err[-FINAL_STEPS:, n_t]
             rmse.append(float(np.sqrt(np.mean(np.sum(last * last, axis=1)))))
     metrics["within_2sigma"] = within
     metrics["final_rmse"] = rmse
@@ -169,6 +173,10 @@ def compute_metrics(
     metrics["safety_filter"] = {
         s: int(np.sum(statuses == s)) for s in ("solved", "recovering", "relaxed", "braked")
     }
+    metrics["final_cost"] = float(np.mean(log.cost[-FINAL_STEPS:])) if k else None
+    if k:  # steps in which the filter changed some robot's nominal velocity
+        change = np.abs(np.asarray(log.u_safe) - np.asarray(log.u_nominal)).max(axis=(1, 2))
+        metrics["safety_filter"]["interventions"] = int(np.sum(change > INTERVENTION_TOL))
     if k:
         measured = np.asarray(log.measured)
         metrics["measurement_steps"] = [
@@ -183,6 +191,25 @@ def compute_metrics(
 # NEES after NEES_FROM (the prior's transient), as in the README's "Outputs".
 SHARE_FROM = 200
 NEES_FROM = 100
+# final_rmse and final_cost are taken over the last FINAL_STEPS steps; the safety filter
+# intervened in a step where it changed a nominal velocity by more than INTERVENTION_TOL (m/s).
+FINAL_STEPS = 200
+INTERVENTION_TOL = 1e-6
+
+
+def sensing_cost(scenario: Scenario, controller: CoverageTracker, out_k, lost) -> float:
+    """The cost (17) of this step with the scenario's weights f_pc(r): the controller's own
+    cost, or, when it partitions with other weights (the ``homogeneous`` variant), (17)
+    evaluated at its points under its posterior, so that costs compare across variants."""
+    weights = scenario.sensing_weights()
+    if np.array_equal(weights, controller.weights):
+        return float(out_k.coverage.cost)
+    active = np.setdiff1d(np.arange(weights.size), np.asarray(lost, dtype=np.int64))
+    state = coverage_state(
+        out_k.points[active], weights[active], controller.domain, out_k.density,
+        jacobian=False, **controller.coverage_kwargs,
+    )  # fmt: skip
+    return float(state.cost)
 
 
 def _after(k: int, start: int) -> slice:
@@ -315,7 +342,8 @@ def run_experiment(
                 step_time = time.perf_counter() - t0
                 r.set_velocities(np.arange(n), out_k.commands.T)
                 r.step()
-                log.record(poses, truth, controller.kalman.estimates, measurements, out_k)
+                cost = sensing_cost(scenario, controller, out_k, r.backend.lost())
+                log.record(poses, truth, controller.kalman.estimates, measurements, out_k, cost)
                 log.step_time.append(step_time)  # every array of the log has one entry per step
                 if live is not None:
                     live.update(k, poses, out_k, truth, measurements)

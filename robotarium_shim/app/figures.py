@@ -54,9 +54,7 @@ def draw_snapshot(
 ) -> None:
     """One panel of Fig. 5 at step ``k``."""
     a = scenario.arena
-    weights = scenario.controller.weight_gain * np.array(
-        [r.sensing_radius for r in scenario.robots]
-    )
+    weights = scenario.partition_weights()  # the cells the controller covered
     pts = log_arrays["points"][k]
     poses = log_arrays["poses"][k]
     truth = log_arrays["truth"][k]
