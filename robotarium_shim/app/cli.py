@@ -166,6 +166,80 @@ def _sitl(args: argparse.Namespace) -> int:
     return int(sitl_main(list(args.sitl_args)))
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from robotarium_shim.app.sweep_spec import SpecError
+
+    if args.compare is not None:
+        return _compare(args.compare)
+    if args.spec is None or args.out is None:
+        print("hetcov: sweep needs SPEC and --out DIR (or --compare DIR)", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.scheduler is not None:
+        print("hetcov: --workers is for the local cluster; not with --scheduler", file=sys.stderr)
+        return 2
+    from robotarium_shim.app.sweep import run_sweep
+    from robotarium_shim.app.sweep_spec import load_spec
+
+    try:
+        spec = load_spec(args.spec)
+    except SpecError as exc:
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 2
+    try:
+        report = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                           figures=args.figures, retry_failed=args.retry_failed,
+                           progress=not args.quiet)  # fmt: skip
+    except SpecError as exc:
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the scheduler cannot be reached, the folder cannot be written
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(report.as_dict()))
+    if report.interrupted:
+        print("hetcov: sweep interrupted; run the same command again to finish it",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return 1 if report.failed else 0
+
+
+def _compare(folder: Path) -> int:
+    from robotarium_shim.app.sweep_summary import comparison_table, read_summary_csv
+
+    path = folder / "summary.csv"
+    if not path.is_file():
+        print(f"hetcov: {path}: no summary there (run hetcov sweep SPEC --out {folder})",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    print(comparison_table(read_summary_csv(path)))
+    return 0
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a study (scenarios x variants x seeds x parameters) on Dask",
+        description="Run every run of SPEC as one Dask task on a local cluster (--workers) or "
+        "an existing one (--scheduler); results into DIR/runs.parquet, DIR/runs/<id>/, "
+        "DIR/summary.csv and DIR/comparison.png. Rerunning the same command skips finished "
+        "runs. Shipped specs: paper-baselines.toml.",
+    )
+    sweep.add_argument("spec", nargs="?", help="the sweep spec (TOML), or a shipped spec's name")
+    sweep.add_argument("--out", type=Path, help="output folder")
+    sweep.add_argument("--workers", type=_positive_int, default=None,
+                       help="worker processes of the local cluster (default: the cores)")  # fmt: skip
+    sweep.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="use the Dask cluster at ADDRESS (e.g. tcp://10.0.0.5:8786) instead "
+                       "of a local one; its workers need hetcov installed")  # fmt: skip
+    sweep.add_argument("--figures", action="store_true", help="write each run's figures")
+    sweep.add_argument("--retry-failed", action="store_true",
+                       help="run the runs recorded as failed again")  # fmt: skip
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--compare", type=Path, metavar="DIR", default=None,
+                       help="print the summary table of the sweep in DIR and exit")  # fmt: skip
+    sweep.set_defaults(func=_sweep)
+
+
 def _backend_option(text: str) -> tuple[str, object]:
     key, sep, value = text.partition("=")
     if not sep or not key.isidentifier():
@@ -386,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_argument("sitl_args", nargs=argparse.REMAINDER)
     sitl.set_defaults(func=_sitl)
     _add_robotarium(sub)
+    _add_sweep(sub)
     return parser
 
 

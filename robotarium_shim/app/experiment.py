@@ -174,9 +174,12 @@ def compute_metrics(
         s: int(np.sum(statuses == s)) for s in ("solved", "recovering", "relaxed", "braked")
     }
     metrics["final_cost"] = float(np.mean(log.cost[-FINAL_STEPS:])) if k else None
-    if k:  # steps in which the filter changed some robot's nominal velocity
+    if k:  # steps in which a barrier row binds / the filter changed a nominal velocity at all
+        rows = (np.asarray(a).any(axis=1) for a in (log.zone_active, log.arena_active,
+                                                     log.pair_active))  # fmt: skip
+        metrics["safety_filter"]["barrier_steps"] = int(np.sum(np.logical_or.reduce(list(rows))))
         change = np.abs(np.asarray(log.u_safe) - np.asarray(log.u_nominal)).max(axis=(1, 2))
-        metrics["safety_filter"]["interventions"] = int(np.sum(change > INTERVENTION_TOL))
+        metrics["safety_filter"]["changed_steps"] = int(np.sum(change > INTERVENTION_TOL))
     if k:
         measured = np.asarray(log.measured)
         metrics["measurement_steps"] = [
@@ -192,7 +195,8 @@ def compute_metrics(
 SHARE_FROM = 200
 NEES_FROM = 100
 # final_rmse and final_cost are taken over the last FINAL_STEPS steps; the safety filter
-# intervened in a step where it changed a nominal velocity by more than INTERVENTION_TOL (m/s).
+# changed a step's velocities where it moved one by more than INTERVENTION_TOL (m/s), which
+# includes the wheel limits; its barriers intervened where a zone, arena or pair row binds.
 FINAL_STEPS = 200
 INTERVENTION_TOL = 1e-6
 
