@@ -177,6 +177,12 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.scheduler is not None:
         print("hetcov: --workers is for the local cluster; not with --scheduler", file=sys.stderr)
         return 2
+    try:
+        import distributed  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as exc:
+        print(f"hetcov: sweep needs {exc.name}: pip install 'hetcov[sweep]'", file=sys.stderr)
+        return 2
     from robotarium_shim.app.sweep import run_sweep
     from robotarium_shim.app.sweep_spec import load_spec
 

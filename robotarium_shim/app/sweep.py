@@ -119,7 +119,8 @@ def failure(task: RunTask, exc: BaseException) -> dict[str, Any]:
 
 def local_cluster(workers: int):
     """A ``distributed.LocalCluster`` of ``workers`` single-threaded worker processes (a
-    run is one Python thread), without a dashboard."""
+    run is one Python thread), without a dashboard; the scheduler's own HTTP routes on a
+    free loopback port (not 8787, which another cluster may hold)."""
     import logging
 
     from distributed import LocalCluster
@@ -129,6 +130,7 @@ def local_cluster(workers: int):
         threads_per_worker=1,
         processes=True,
         dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
         silence_logs=logging.ERROR,
     )
 
@@ -198,7 +200,7 @@ class _connect:
         from distributed import Client
 
         if self.scheduler is not None:
-            client = Client(self.scheduler, timeout="20s")
+            client = Client(self.scheduler)  # waits distributed.comm.timeouts.connect
         else:
             cluster = local_cluster(self.workers)
             self.owned.append(cluster)

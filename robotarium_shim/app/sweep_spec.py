@@ -204,7 +204,7 @@ def spec_from_mapping(data: Mapping[str, Any], base: Path) -> SweepSpec:
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise SpecError(f"sweep.steps: must be a positive integer, got {steps!r}")
     parameters = []
-    for key, values in data.get("parameters", {}).items():
+    for key, values in _dotted(data.get("parameters", {})):
         if not isinstance(values, list) or not values:
             raise SpecError(f"parameters.{key}: must be a non-empty list of values, got {values!r}")
         if key.rsplit(".", 1)[-1] in (*VARIANT_FLAGS, "variant", "steps", "seed"):
@@ -219,6 +219,19 @@ def spec_from_mapping(data: Mapping[str, Any], base: Path) -> SweepSpec:
         parameters=tuple(parameters),
         base=base,
     )
+
+
+def _dotted(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """``controller.kappa = [...]`` (a nested table in TOML) as the key ``controller.kappa``."""
+    if not isinstance(table, Mapping):
+        raise SpecError(f"parameters: must be a table, got {table!r}")
+    items: list[tuple[str, Any]] = []
+    for key, value in table.items():
+        if isinstance(value, Mapping):
+            items += _dotted(value, f"{prefix}{key}.")
+        else:
+            items.append((f"{prefix}{key}", value))
+    return items
 
 
 def _strings(v: Any) -> bool:
