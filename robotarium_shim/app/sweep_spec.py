@@ -75,23 +75,21 @@ class SweepSpec:
     base: Path  # the folder scenario paths are relative to
 
     def tasks(self) -> list[RunTask]:
-        """Every run of the sweep, in a fixed order (scenario, parameters, variant, seed)."""
-        out: list[RunTask] = []
+        """Every run of the sweep, seed by seed (then scenario, parameters, variant): the
+        runs finished first, or by an interrupted sweep, cover every group alike."""
+        groups = []  # (label, params, variant, scenario)
         names = [k for k, _ in self.parameters]
         for label in self.scenarios:
-            source = _scenario_source(label, self.base)
-            _, mapping = load_scenario_with_source(source)
+            _, mapping = load_scenario_with_source(_scenario_source(label, self.base))
             for values in product(*(v for _, v in self.parameters)):
                 params = tuple(zip(names, values, strict=True))
                 base = _with_parameters(mapping, params, label)
-                for variant in self.variants:
-                    scenario = with_variant(base, variant)
-                    for seed in self.seeds:
-                        rid = run_id(_label(label), variant, seed, self.steps, scenario)
-                        out.append(
-                            RunTask(rid, _label(label), variant, seed, self.steps, params, scenario)
-                        )
-        return out
+                groups += [(_label(label), params, v, with_variant(base, v)) for v in self.variants]
+        return [
+            RunTask(run_id(label, v, seed, self.steps, sc), label, v, seed, self.steps, params, sc)
+            for seed in self.seeds
+            for label, params, v, sc in groups
+        ]
 
 
 def run_id(label: str, variant: str, seed: int, steps: int, scenario: Scenario) -> str:

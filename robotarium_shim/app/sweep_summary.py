@@ -27,7 +27,7 @@ HEADLINE = (
     ("within_2sigma.mean", "share within ±2σ (0.954 = consistent)", 0.954),
     ("final_cost", "cost (17), mean of the last 200 steps", None),
     ("safety_filter.barrier_steps", "safety-filter interventions (steps a barrier binds)", None),
-    ("min_pairwise_distance", "closest pair (m; D = 0.6)", None),
+    ("min_pairwise_distance", "closest pair of points over the run (m)", None),
 )
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
@@ -201,10 +201,9 @@ def write_comparison_figure(path: Path, rows: Sequence[Mapping[str, Any]]) -> No
 
 
 def _short(label: tuple[str, str, str]) -> str:
+    """A group's name in the figure and the table (the paper scenario's name left out)."""
     scenario, variant, params = label
-    return " ".join(x for x in (variant, params) if x) if scenario == "paper" else (
-        " ".join(x for x in (scenario, variant, params) if x)
-    )  # fmt: skip
+    return " ".join(x for x in (scenario if scenario != "paper" else "", variant, params) if x)
 
 
 def write_outputs(out: Path, tasks: Iterable) -> list[dict[str, Any]]:
