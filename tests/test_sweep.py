@@ -257,6 +257,7 @@ def test_the_same_run_on_two_workers_gives_identical_metrics(tmp_path, cluster_c
     assert results[0]["files"]["scenario.toml"] == results[1]["files"]["scenario.toml"]
 
 
+@pytest.mark.slow  # processes of their own: ~5-25 s each
 def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path):
     from distributed import Client
 
@@ -294,6 +295,7 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path):
     assert pq.read_table(out / "runs.parquet").num_rows == 6
 
 
+@pytest.mark.slow  # processes of their own: ~5-25 s each
 def test_an_interrupted_sweep_finishes_only_the_remaining_runs_when_rerun(tmp_path):
     spec = write_spec(tmp_path, variants=["paper", "lloyd"], seeds=[0, 1], steps=20)
     out = tmp_path / "S"
@@ -326,6 +328,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # processes of their own: ~5-25 s each
 def test_a_sweep_runs_on_a_separate_scheduler_and_worker(tmp_path, capsys):
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"

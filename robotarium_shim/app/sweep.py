@@ -16,6 +16,7 @@ failed). Rerunning the same command skips every run that has a record
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
@@ -221,18 +222,15 @@ def _execute(client, pending, out, figures, progress, on_result, counts) -> None
     failed so far, kept when interrupted)."""
     from distributed import as_completed
 
-    by_key = {}
-    futures = []
-    for k, task in enumerate(pending):
-        future = client.submit(
-            execute_run, task, figures, key=f"hetcov-run-{task.run_id}", pure=False,
-            priority=-k,
-        )  # fmt: skip
-        by_key[future.key] = task
-        futures.append(future)
+    by_key = {f"hetcov-run-{task.run_id}": task for task in pending}
+    # only `running` holds the futures: a stored run's result is released by the cluster
+    running = as_completed(
+        client.submit(execute_run, task, figures, key=key, pure=False, priority=-k)
+        for k, (key, task) in enumerate(by_key.items())
+    )
     bar = Progress(len(pending), enabled=progress, label="runs")
     try:
-        for future in as_completed(futures):
+        for future in running:
             task = by_key[future.key]
             try:
                 result = future.result()
@@ -242,10 +240,12 @@ def _execute(client, pending, out, figures, progress, on_result, counts) -> None
             counts["executed"] += 1
             if not record["completed"]:
                 counts["failed"] += 1
-                print(f"\nhetcov: run {task.run_id} failed: {record['error']}", file=sys.stderr)
+                gap = "\n" if bar.tty and progress else ""  # off the bar's line
+                print(f"{gap}hetcov: run {task.run_id} failed: {record['error']}", file=sys.stderr)
             if on_result is not None:
                 on_result(task, record)
             bar.update(counts["executed"])
     finally:
         bar.close()
-        client.cancel(futures)
+        with contextlib.suppress(Exception):  # the cluster may be going down (Ctrl-C)
+            client.cancel(list(running.futures))

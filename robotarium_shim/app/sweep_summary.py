@@ -84,15 +84,20 @@ def write_parquet(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
     import pyarrow.parquet as pq
 
     columns = list(dict.fromkeys(k for row in rows for k in row))
-    table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows])
+    mixed = set()  # columns whose values Arrow cannot hold in one type (a grid of "auto", 0.8)
+    for column in columns:
+        kinds = {type(row.get(column)) for row in rows} - {type(None)}
+        if len(kinds) > 1 and not kinds <= {int, float}:
+            mixed.add(column)
+    table = pa.Table.from_pylist(
+        [{k: _text(row.get(k)) if k in mixed else row.get(k) for k in columns} for row in rows]
+    )
     with replacing(path) as tmp:
         pq.write_table(table, tmp)
 
 
-def read_rows(path: Path) -> list[dict[str, Any]]:
-    import pyarrow.parquet as pq
-
-    return pq.read_table(path).to_pylist()
+def _text(v: Any) -> str | None:
+    return None if v is None else str(v)
 
 
 def bootstrap_interval(
