@@ -31,6 +31,7 @@ from robotarium_shim.app.sweep_spec import SpecError, load_spec, spec_from_mappi
 from robotarium_shim.app.sweep_summary import (  # noqa: E402
     HEADLINE,
     bootstrap_interval,
+    paired_differences,
     summarize,
 )
 
@@ -163,6 +164,26 @@ def test_summary_is_over_completed_runs_and_counts_the_failed_ones():
     assert cost["ci_low"] < cost["mean"] < cost["ci_high"]
 
 
+def test_paired_differences_subtract_the_paper_run_of_the_same_seed():
+    rng = np.random.default_rng(1)
+    spread = rng.normal(0.0, 1.0, size=12)  # seed-to-seed spread, common to both variants
+    rows = []
+    for seed, common in enumerate(spread):
+        rows.append({"scenario": "paper", "variant": "paper", "seed": seed, "completed": True,
+                     "final_cost": 10.0 + common})  # fmt: skip
+        rows.append({"scenario": "paper", "variant": "lloyd", "seed": seed,  # seed 3 failed
+                     "completed": seed != 3, "final_cost": 10.5 + common + 0.01 * seed})  # fmt: skip
+    (line,) = paired_differences(rows)
+    expected = [0.5 + 0.01 * s for s in range(12) if s != 3]
+    assert (line["variant"], line["metric"], line["n"]) == ("lloyd", "final_cost", 11)
+    assert line["mean"] == pytest.approx(np.mean(expected))
+    width = line["ci_high"] - line["ci_low"]
+    assert width < 0.05  # the common spread cancels
+    unpaired = summarize(rows)
+    cost = next(ln for ln in unpaired if ln["variant"] == "lloyd" and ln["metric"] == "final_cost")
+    assert cost["ci_high"] - cost["ci_low"] > 10 * width
+
+
 # --- runs on Dask ------------------------------------------------------------------------
 
 
@@ -186,6 +207,7 @@ def test_a_sweep_writes_its_rows_and_a_rerun_runs_nothing(tmp_path, capsys, clus
         assert row["nees.mean"] == pytest.approx(np.mean(metrics["nees"]))
     summary = (out / "summary.csv").read_text()
     assert "paper,lloyd,,final_rmse.mean,2," in summary
+    assert "paper,lloyd,,final_rmse.mean,2," in (out / "paired.csv").read_text()
     assert (out / "comparison.png").stat().st_size > 10_000
     before = {k: v["worker"] for k, v in records(out).items()}
     assert main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 0
@@ -195,6 +217,7 @@ def test_a_sweep_writes_its_rows_and_a_rerun_runs_nothing(tmp_path, capsys, clus
     assert main(["sweep", "--compare", str(out)]) == 0
     table_text = capsys.readouterr().out
     assert "lloyd" in table_text and "final_rmse.mean" in table_text
+    assert "each variant minus paper, seed by seed:" in table_text
 
 
 def close_robots_scenario(folder: Path) -> Path:

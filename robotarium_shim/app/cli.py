@@ -210,7 +210,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _compare(folder: Path) -> int:
-    from robotarium_shim.app.sweep_summary import comparison_table, read_summary_csv
+    from robotarium_shim.app.sweep_summary import BASELINE, comparison_table, read_summary_csv
 
     path = folder / "summary.csv"
     if not path.is_file():
@@ -218,6 +218,11 @@ def _compare(folder: Path) -> int:
               file=sys.stderr)  # fmt: skip
         return 2
     print(comparison_table(read_summary_csv(path)))
+    print("(mean [95% bootstrap interval of the mean] over the completed runs)")
+    paired = folder / "paired.csv"
+    if paired.is_file() and (lines := read_summary_csv(paired)):
+        print(f"\neach variant minus {BASELINE}, seed by seed:")
+        print(comparison_table(lines))
     return 0
 
 

@@ -1,6 +1,7 @@
 """A sweep's tables and figure: ``runs.parquet`` (one row per run), ``summary.csv`` (per
-variant and metric: mean, std, median and a 95% bootstrap interval of the mean) and
-``comparison.png`` (box plots per variant); ``hetcov sweep --compare`` prints the table."""
+variant and metric: mean, std, median and a 95% bootstrap interval of the mean),
+``paired.csv`` (each variant minus the paper's, seed by seed) and ``comparison.png`` (box
+plots per variant); ``hetcov sweep --compare`` prints the tables."""
 
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ HEADLINE = (
     ("safety_filter.barrier_steps", "safety-filter interventions (steps a barrier binds)", None),
     ("min_pairwise_distance", "closest pair of points over the run (m)", None),
 )
+#: The variant the others are compared with, seed by seed, in ``paired.csv``.
+BASELINE = "paper"
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 SUMMARY_FIELDS = ("scenario", "variant", "parameters", "metric", "n", "mean", "std", "median",
@@ -150,6 +153,36 @@ def _line(scenario: str, variant: str, params: str, metric: str, values: list[fl
     }  # fmt: skip
 
 
+def paired_differences(
+    rows: Sequence[Mapping[str, Any]], baseline: str = BASELINE
+) -> list[dict[str, Any]]:
+    """For each group but the baseline variant's and each headline metric: the mean, std,
+    median and bootstrap interval of ``value - baseline value`` over the seeds where the
+    group and the baseline variant (same scenario, same parameters) both completed. The
+    same seed draws the same targets and prior for every variant, so pairing removes most
+    of the seed-to-seed spread."""
+    done = [r for r in rows if r.get("completed")]
+    base = {(group_label(r)[0], group_label(r)[2], r["seed"]): r for r in done
+            if r["variant"] == baseline}  # fmt: skip
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for row in done:
+        if row["variant"] != baseline:
+            groups.setdefault(group_label(row), []).append(row)
+    lines = []
+    for (scenario, variant, params), members in groups.items():
+        for column, _, _ in HEADLINE:
+            diffs = [
+                float(r[column]) - float(b[column])
+                for r in members
+                if (b := base.get((scenario, params, r["seed"]))) is not None
+                and _is_number(r.get(column))
+                and _is_number(b.get(column))
+            ]
+            if diffs:
+                lines.append(_line(scenario, variant, params, column, diffs))
+    return lines
+
+
 def write_summary_csv(path: Path, lines: Sequence[Mapping[str, Any]]) -> None:
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=SUMMARY_FIELDS, lineterminator="\n")
@@ -218,6 +251,7 @@ def write_outputs(out: Path, tasks: Iterable) -> list[dict[str, Any]]:
         return rows
     write_parquet(out / "runs.parquet", rows)
     write_summary_csv(out / "summary.csv", summarize(rows))
+    write_summary_csv(out / "paired.csv", paired_differences(rows))
     write_comparison_figure(out / "comparison.png", rows)
     return rows
 
@@ -225,7 +259,8 @@ def write_outputs(out: Path, tasks: Iterable) -> list[dict[str, Any]]:
 def comparison_table(lines: Sequence[Mapping[str, Any]]) -> str:
     """The headline metrics per group as plain text: mean [95% interval]."""
     groups = list(dict.fromkeys((ln["scenario"], ln["variant"], ln["parameters"]) for ln in lines))
-    metrics = ["runs_failed", *(column for column, _, _ in HEADLINE)]
+    present = {ln["metric"] for ln in lines}
+    metrics = [m for m in ("runs_failed", *(c for c, _, _ in HEADLINE)) if m in present]
     cells = {(g, m): "" for g in groups for m in metrics}
     counts: dict[tuple[str, str, str], int] = {}
     for ln in lines:
@@ -242,7 +277,7 @@ def comparison_table(lines: Sequence[Mapping[str, Any]]) -> str:
     widths = [max(len(row[k]) for row in table) for k in range(len(header))]
     text = [" | ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in table]
     text.insert(1, "-+-".join("-" * w for w in widths))
-    return "\n".join(text) + "\n(mean [95% bootstrap interval of the mean] over completed runs)"
+    return "\n".join(text)
 
 
 def _cell(line: Mapping[str, Any]) -> str:
