@@ -158,9 +158,9 @@ def paired_differences(
 ) -> list[dict[str, Any]]:
     """For each group but the baseline variant's and each headline metric: the mean, std,
     median and bootstrap interval of ``value - baseline value`` over the seeds where the
-    group and the baseline variant (same scenario, same parameters) both completed. The
-    same seed draws the same targets and prior for every variant, so pairing removes most
-    of the seed-to-seed spread."""
+    group and the baseline variant (same scenario, same parameters) both completed. A seed
+    draws the same target paths and prior for every variant (``world_streams``), so pairing
+    removes most of the seed-to-seed spread."""
     done = [r for r in rows if r.get("completed")]
     base = {(group_label(r)[0], group_label(r)[2], r["seed"]): r for r in done
             if r["variant"] == baseline}  # fmt: skip
