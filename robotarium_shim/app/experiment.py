@@ -209,9 +209,10 @@ def sensing_cost(scenario: Scenario, controller: CoverageTracker, out_k, lost) -
     if np.array_equal(weights, controller.weights):
         return float(out_k.coverage.cost)
     active = np.setdiff1d(np.arange(weights.size), np.asarray(lost, dtype=np.int64))
+    c = scenario.controller
     state = coverage_state(
-        out_k.points[active], weights[active], controller.domain, out_k.density,
-        jacobian=False, **controller.coverage_kwargs,
+        out_k.points[active], weights[active], scenario.arena.bounds, out_k.density,
+        c.coverage_method, c.grid_resolution, mass_floor=c.mass_floor, jacobian=False,
     )  # fmt: skip
     return float(state.cost)
 
