@@ -232,7 +232,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         help="run a study (scenarios x variants x seeds x parameters) on Dask",
         description="Run every run of SPEC as one Dask task on a local cluster (--workers) or "
         "an existing one (--scheduler); results into DIR/runs.parquet, DIR/runs/<id>/, "
-        "DIR/summary.csv and DIR/comparison.png. Rerunning the same command skips finished "
+        "DIR/summary.csv, DIR/paired.csv and DIR/comparison.png. Rerunning the same command "
+        "skips finished "
         "runs. Shipped specs: paper-baselines.toml.",
     )
     sweep.add_argument("spec", nargs="?", help="the sweep spec (TOML), or a shipped spec's name")
@@ -403,6 +404,7 @@ def _add_variant_option(parser: argparse.ArgumentParser) -> None:
         "--variant",
         choices=tuple(VARIANTS),
         default=None,
+        metavar="NAME",
         help="controller variant (default: the scenario's [controller] variant). "
         + variants_help(),
     )
