@@ -233,8 +233,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         description="Run every run of SPEC as one Dask task on a local cluster (--workers) or "
         "an existing one (--scheduler); results into DIR/runs.parquet, DIR/runs/<id>/, "
         "DIR/summary.csv, DIR/paired.csv and DIR/comparison.png. Rerunning the same command "
-        "skips finished "
-        "runs. Shipped specs: paper-baselines.toml.",
+        "skips finished runs. Shipped specs: paper-baselines.toml.",
     )
     sweep.add_argument("spec", nargs="?", help="the sweep spec (TOML), or a shipped spec's name")
     sweep.add_argument("--out", type=Path, help="output folder")
