@@ -1,7 +1,8 @@
 """Sweep benchmark: the same 16-run sweep on a local Dask cluster of 1 and of 2 workers.
 
 The 16 runs: the paper scenario, variants paper, lloyd, neumann2 and homogeneous, seeds 0-3,
-``--steps`` steps each (default 300). Each cluster is started and its workers import hetcov
+``--steps`` steps each (default 500: the tables and figure at the end, written by the
+client alone, are then a small part of the time). Each cluster is started and its workers import hetcov
 before the clock starts; the time is that of ``run_sweep`` into an empty folder: the runs
 and the tables and figure written at the end. The one-worker sweep is the anchor.
 
@@ -31,7 +32,11 @@ from robotarium_shim.app.sweep_spec import spec_from_mapping  # noqa: E402
 
 def warm(client) -> None:
     def imports() -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
         import robotarium_shim.app.experiment  # noqa: F401
+        import robotarium_shim.app.figures  # noqa: F401 - what a run's first step loads
 
     client.run(imports)
 
@@ -53,7 +58,7 @@ def timed_sweep(spec, workers: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--steps", type=int, default=500)
     args = parser.parse_args()
     spec = spec_from_mapping(
         {"sweep": {"scenarios": ["paper"], "variants": ["paper", "lloyd", "neumann2",
