@@ -324,14 +324,16 @@ def test_an_interrupted_sweep_finishes_only_the_remaining_runs_when_rerun(tmp_pa
     out = tmp_path / "S"
     argv = [*HETCOV, "sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     deadline = time.monotonic() + 120
     while not list(out.glob("runs/*/run.json")) and time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr  # the workers leave the interrupt to the client
     first = json.loads(stdout.splitlines()[-1])
     assert first["interrupted"] and 1 <= first["executed"] < 4
     kept = {k: (out / "runs" / k / "run.json").read_bytes() for k in records(out)}
