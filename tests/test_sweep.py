@@ -134,6 +134,28 @@ def test_bad_parameters_name_the_parameter_and_the_field(tmp_path, parameters, m
         load_spec(write_spec(tmp_path, parameters=parameters)).tasks()
 
 
+def test_command_line_mistakes_are_one_line_each(tmp_path, capsys):
+    spec = write_spec(tmp_path)
+    (tmp_path / "file").write_text("")
+    (tmp_path / "latin1.toml").write_bytes(b"[sweep]\nname = '\xe9'\n")
+    cases = [
+        (["sweep", str(spec), "--out", str(tmp_path / "file")], "exists and is not a folder"),
+        (["sweep", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "S")],
+         "no such sweep spec (shipped: paper-baselines.toml)"),
+        (["sweep", str(tmp_path / "latin1.toml"), "--out", str(tmp_path / "S")],
+         "cannot read it as UTF-8 text"),
+        (["sweep", str(spec)], "sweep needs SPEC and --out DIR (or --compare DIR)"),
+        (["sweep", "--compare", str(tmp_path)], "no summary there"),
+        (["sweep", str(spec), "--out", str(tmp_path / "S"), "--workers", "2", "--scheduler",
+          "tcp://127.0.0.1:1"], "--workers is for the local cluster"),
+    ]  # fmt: skip
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "S").exists()
+
+
 # --- statistics --------------------------------------------------------------------------
 
 

@@ -183,6 +183,7 @@ def _sweep(args: argparse.Namespace) -> int:
     except ImportError as exc:
         print(f"hetcov: sweep needs {exc.name}: pip install 'hetcov[sweep]'", file=sys.stderr)
         return 2
+    from robotarium_shim.app.experiment import OutputError
     from robotarium_shim.app.sweep import run_sweep
     from robotarium_shim.app.sweep_spec import load_spec
 
@@ -195,7 +196,7 @@ def _sweep(args: argparse.Namespace) -> int:
         report = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                            figures=args.figures, retry_failed=args.retry_failed,
                            progress=not args.quiet)  # fmt: skip
-    except SpecError as exc:
+    except (SpecError, OutputError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # the scheduler cannot be reached, the folder cannot be written

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from robotarium_shim.app.atomic import replacing
-from robotarium_shim.app.experiment import interrupt_signals
+from robotarium_shim.app.experiment import OutputError, interrupt_signals
 from robotarium_shim.app.progress import Progress
 from robotarium_shim.app.sweep_spec import RunTask, SweepSpec
 
@@ -186,8 +186,10 @@ def run_sweep(
     from robotarium_shim.app.sweep_summary import write_outputs
 
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a folder")
+    tasks = spec.tasks()  # a bad scenario or parameter fails here, before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    tasks = spec.tasks()
     done = finished_runs(out, tasks, retry_failed)
     pending = [t for t in tasks if t.run_id not in done]
     counts = {"executed": 0, "failed": 0}

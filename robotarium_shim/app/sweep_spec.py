@@ -154,7 +154,11 @@ def load_spec(name_or_path: str | Path) -> SweepSpec:
     """
     path = Path(name_or_path)
     if path.is_file():
-        text, label, base = path.read_text(encoding="utf-8"), str(path), path.parent
+        label, base = str(path), path.parent
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SpecError(f"{label}: cannot read it as UTF-8 text ({exc})") from None
     else:
         name = path.name if path.name.endswith(".toml") else f"{path.name}.toml"
         if name not in builtin_specs():
