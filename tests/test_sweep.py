@@ -270,6 +270,11 @@ def test_a_run_that_raises_is_recorded_with_its_error_and_the_others_finish(
     summary = (tmp_path / "S" / "summary.csv").read_text()
     assert "close,paper,,runs_failed,1,2," in summary
     assert main(["sweep", "--compare", str(tmp_path / "S")]) == 0
+    again = run_sweep(spec, tmp_path / "S", client=cluster_client, progress=False)
+    assert (again.skipped, again.executed) == (4, 0)  # a failed run is a finished run
+    retried = run_sweep(spec, tmp_path / "S", client=cluster_client, progress=False,
+                        retry_failed=True)  # fmt: skip
+    assert (retried.skipped, retried.executed, retried.failed) == (2, 2, 2)
 
 
 def test_a_task_that_raises_outside_the_run_loop_is_a_record_not_an_exception():

@@ -102,9 +102,13 @@ def finished_runs(out: Path, tasks: list[RunTask], retry_failed: bool = False) -
 
 
 def store_result(out: Path, task: RunTask, result: dict[str, Any]) -> dict[str, Any]:
-    """Write a run's files, then its ``run.json`` (last: it marks the run finished)."""
+    """Write a run's files, then its ``run.json`` (last: it marks the run finished); files
+    of an earlier attempt (``retry_failed``) that this one did not send are removed."""
     folder = out / "runs" / task.run_id
     folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.iterdir():
+        if old.is_file() and old.name not in result["files"]:
+            old.unlink()
     for name, content in result["files"].items():
         with replacing(folder / name) as tmp:
             tmp.write_bytes(content)
@@ -114,7 +118,7 @@ def store_result(out: Path, task: RunTask, result: dict[str, Any]) -> dict[str, 
     return record
 
 
-def failure(task: RunTask, exc: BaseException) -> dict[str, Any]:
+def failure(exc: BaseException) -> dict[str, Any]:
     """The result of a task the cluster could not run (e.g. its workers kept dying)."""
     error = f"{type(exc).__name__}: {exc}"
     return {"record": {"completed": False, "error": error, "seconds": None}, "files": {}}
@@ -255,7 +259,7 @@ def _execute(client, pending, out, figures, progress, on_result, counts) -> None
             try:
                 result = future.result()
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record and go on
-                result = failure(task, exc)
+                result = failure(exc)
             record = store_result(out, task, result)
             counts["executed"] += 1
             if not record["completed"]:
