@@ -518,10 +518,18 @@ def with_variant(scenario: Scenario, name: str) -> Scenario:
     robot keeping out of every robot's zones.
 
     Raises:
-        ScenarioError: ``name`` is no variant.
+        ScenarioError: ``name`` is no variant, or the variant needs each robot's own zones
+            and ``scenario`` was built with ``zones_for_all`` (its robots' own zones are
+            gone).
     """
     if name not in VARIANTS:
         raise ScenarioError(f"variant: must be one of {list(VARIANTS)}, got {name!r}")
+    if scenario.controller.zones_for_all and not VARIANTS[name].zones_for_all:
+        raise ScenarioError(
+            f"variant {name!r}: needs each robot's own zones, but scenario {scenario.name!r} "
+            "was read with zones_for_all (every robot keeps out of every zone); read it "
+            "without zones_for_all"
+        )
     controller = replace(scenario.controller, variant=name, **VARIANTS[name].flags())
     robots = scenario.robots
     if controller.zones_for_all:

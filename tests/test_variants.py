@@ -111,6 +111,13 @@ def test_contradicting_or_bad_variant_fields_are_rejected_by_name(edit, message)
         with_variant(load_scenario("paper"), "voronoi")
 
 
+def test_a_scenario_read_with_zones_for_all_cannot_be_given_back_its_own_zones():
+    shared = with_variant(load_scenario("paper"), "no-heterogeneous-zones")
+    assert with_variant(shared, "no-heterogeneous-zones") == shared
+    with pytest.raises(ScenarioError, match=r"variant 'lloyd': needs each robot's own zones"):
+        with_variant(shared, "lloyd")
+
+
 def test_lloyd_is_kappa_times_centroid_offset_alone():
     scenario, _, outs, _ = first_steps("lloyd", 2)
     for out in outs:
