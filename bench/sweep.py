@@ -7,7 +7,8 @@ before the clock starts; the time is that of ``run_sweep`` into an empty folder:
 and the tables and figure written at the end. The one-worker sweep is the anchor.
 
 Prints one JSON object: {"serial_s", "parallel_s", "speedup", "runs", "steps",
-"load_before", "load_after"} (load: the 1-minute load average).
+"run_s_serial", "run_s_parallel" (one run's mean time on its worker), "load_before",
+"load_after"} (load: the 1-minute load average).
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ def warm(client) -> None:
     client.run(imports)
 
 
-def timed_sweep(spec, workers: int) -> float:
+def timed_sweep(spec, workers: int) -> tuple[float, float]:
+    """The sweep's wall time and the mean time of one run on its worker."""
     from distributed import Client
 
     with local_cluster(workers) as cluster, Client(cluster) as client:
@@ -51,9 +53,10 @@ def timed_sweep(spec, workers: int) -> float:
             start = time.perf_counter()
             report = run_sweep(spec, out, client=client, progress=False)
             elapsed = time.perf_counter() - start
+            records = [json.loads(p.read_text()) for p in Path(out).glob("runs/*/run.json")]
     if report.executed != 16 or report.failed:
         raise SystemExit(f"the sweep did not run cleanly: {report.as_dict()}")
-    return elapsed
+    return elapsed, sum(r["seconds"] for r in records) / len(records)
 
 
 def main() -> None:
@@ -72,11 +75,13 @@ def main() -> None:
     import pyarrow.parquet  # noqa: F401
 
     load_before = os.getloadavg()[0]
-    serial = timed_sweep(spec, 1)
-    parallel = timed_sweep(spec, 2)
+    serial, serial_run = timed_sweep(spec, 1)
+    parallel, parallel_run = timed_sweep(spec, 2)
     print(json.dumps({
         "serial_s": round(serial, 2), "parallel_s": round(parallel, 2),
         "speedup": round(serial / parallel, 3), "runs": 16, "steps": args.steps,
+        # one run's mean time on its worker: longer on 2 workers means they shared a core
+        "run_s_serial": round(serial_run, 3), "run_s_parallel": round(parallel_run, 3),
         "load_before": load_before, "load_after": os.getloadavg()[0],
     }))  # fmt: skip
 
