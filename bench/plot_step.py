@@ -33,10 +33,14 @@ def main(argv: list[str] | None = None) -> int:
         n = np.array([r["n"] for r in sel])
         mk = markers.get(m, "^")
         ax.plot(n, [r["step_median_ms"] for r in sel], "-" + mk, label=f"step median, {m} targets")
-        ax.plot(n, [r["step_p95_ms"] for r in sel], ":" + mk, alpha=0.6, label=f"step p95, {m} targets")
+        ax.plot(
+            n, [r["step_p95_ms"] for r in sel], ":" + mk, alpha=0.6, label=f"step p95, {m} targets"
+        )
         ax.plot(n, [r["coverage_median_ms"] for r in sel], "--" + mk, alpha=0.6, lw=0.8,
                 label=f"coverage (16)-(38) median, {m} targets")  # fmt: skip
-    anchor = sorted({(r["n"], r["anchor_median_ms"]) for r in rows if r["targets"] == rows[0]["targets"]})
+    anchor = sorted(
+        {(r["n"], r["anchor_median_ms"]) for r in rows if r["targets"] == rows[0]["targets"]}
+    )
     ax.plot([a[0] for a in anchor], [a[1] for a in anchor], "k-x", lw=1,
             label="rps barrier certificate alone (anchor)")  # fmt: skip
     ax.axhline(PERIOD_MS, color="r", lw=1)
