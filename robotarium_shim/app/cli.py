@@ -64,7 +64,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if not args.show:
         matplotlib.use("Agg")
-    from controllers.config import team_fit_warnings
+    from controllers.config import team_fit_warnings, with_variant
     from robotarium_shim.app.experiment import OutputError, run_experiment
     from robotarium_shim.app.scenario_io import load_scenario
 
@@ -81,6 +81,8 @@ def _run(args: argparse.Namespace) -> int:
         scenario = swarm_scenario(args.robots or 200, args.targets or 10, args.layout_seed)
     else:
         scenario = load_scenario(args.scenario)
+    if args.variant is not None:
+        scenario = with_variant(scenario, args.variant)
     if (args.vehicle or args.vehicles) and args.backend == "sim":
         print("hetcov: --vehicle and --vehicles need --backend mavlink or mixed", file=sys.stderr)
         return 2
@@ -199,6 +201,92 @@ def _vehicle_kinds(text: str) -> list[str]:
     if not all(kind in ("rover", "copter") for kind in kinds):
         raise argparse.ArgumentTypeError(f"expected rover or copter, comma separated, got {text!r}")
     return kinds
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from robotarium_shim.app.sweep_spec import SpecError
+
+    if args.compare is not None:
+        return _compare(args.compare)
+    if args.spec is None or args.out is None:
+        print("hetcov: sweep needs SPEC and --out DIR (or --compare DIR)", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.scheduler is not None:
+        print("hetcov: --workers is for the local cluster; not with --scheduler", file=sys.stderr)
+        return 2
+    try:
+        import distributed  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as exc:
+        print(f"hetcov: sweep needs {exc.name}: pip install 'hetcov[sweep]'", file=sys.stderr)
+        return 2
+    from robotarium_shim.app.experiment import OutputError
+    from robotarium_shim.app.sweep import run_sweep
+    from robotarium_shim.app.sweep_spec import load_spec
+
+    try:
+        spec = load_spec(args.spec)
+    except SpecError as exc:
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 2
+    try:
+        report = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                           figures=args.figures, retry_failed=args.retry_failed,
+                           progress=not args.quiet)  # fmt: skip
+    except (SpecError, OutputError) as exc:
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the scheduler cannot be reached, the folder cannot be written
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(report.as_dict()))
+    if report.interrupted:
+        print("hetcov: sweep interrupted; run the same command again to finish it",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return 1 if report.failed else 0
+
+
+def _compare(folder: Path) -> int:
+    from robotarium_shim.app.sweep_summary import BASELINE, comparison_table, read_summary_csv
+
+    path = folder / "summary.csv"
+    if not path.is_file():
+        print(f"hetcov: {path}: no summary there (run hetcov sweep SPEC --out {folder})",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    print(comparison_table(read_summary_csv(path)))
+    print("(mean [95% bootstrap interval of the mean] over the completed runs)")
+    paired = folder / "paired.csv"
+    if paired.is_file() and (lines := read_summary_csv(paired)):
+        print(f"\neach variant minus {BASELINE}, seed by seed:")
+        print(comparison_table(lines))
+    return 0
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a study (scenarios x variants x seeds x parameters) on Dask",
+        description="Run every run of SPEC as one Dask task on a local cluster (--workers) or "
+        "an existing one (--scheduler); results into DIR/runs.parquet, DIR/runs/<id>/, "
+        "DIR/summary.csv, DIR/paired.csv and DIR/comparison.png. Rerunning the same command "
+        "skips finished runs. Shipped specs: paper-baselines.toml.",
+    )
+    sweep.add_argument("spec", nargs="?", help="the sweep spec (TOML), or a shipped spec's name")
+    sweep.add_argument("--out", type=Path, help="output folder")
+    sweep.add_argument("--workers", type=_positive_int, default=None,
+                       help="worker processes of the local cluster (default: the cores)")  # fmt: skip
+    sweep.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="use the Dask cluster at ADDRESS (e.g. tcp://10.0.0.5:8786) instead "
+                       "of a local one; its workers need hetcov installed")  # fmt: skip
+    sweep.add_argument("--figures", action="store_true", help="write each run's figures")
+    sweep.add_argument("--retry-failed", action="store_true",
+                       help="run the runs recorded as failed again")  # fmt: skip
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--compare", type=Path, metavar="DIR", default=None,
+                       help="print the summary table of the sweep in DIR and exit")  # fmt: skip
+    sweep.set_defaults(func=_sweep)
 
 
 def _backend_option(text: str) -> tuple[str, object]:
@@ -347,6 +435,26 @@ def _robotarium_check(args: argparse.Namespace) -> int:
     return _check(args.folder, args)
 
 
+def variants_help() -> str:
+    """One line per controller variant: its name and the equation it drops."""
+    from controllers.variants import VARIANTS
+
+    return "; ".join(f"{name}: {v.description}" for name, v in VARIANTS.items())
+
+
+def _add_variant_option(parser: argparse.ArgumentParser) -> None:
+    from controllers.variants import VARIANTS
+
+    parser.add_argument(
+        "--variant",
+        choices=tuple(VARIANTS),
+        default=None,
+        metavar="NAME",
+        help="controller variant (default: the scenario's [controller] variant). "
+        + variants_help(),
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hetcov",
@@ -380,6 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--layout-seed", type=_non_negative_int, default=0, metavar="S",
         help="with --robots/--targets: seed of the generated layout (default 0, as shipped)",
     )  # fmt: skip
+    _add_variant_option(run)
     run.add_argument("--show", action="store_true", help="open a live matplotlib window")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--backend", choices=("sim", "mavlink", "mixed"), default="sim",
@@ -436,6 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_argument("sitl_args", nargs=argparse.REMAINDER)
     sitl.set_defaults(func=_sitl)
     _add_robotarium(sub)
+    _add_sweep(sub)
     return parser
 
 
