@@ -39,7 +39,11 @@ def main(argv: list[str] | None = None) -> int:
         ax.plot(n, [r["coverage_median_ms"] for r in sel], "--" + mk, alpha=0.6, lw=0.8,
                 label=f"coverage (16)-(38) median, {m} targets")  # fmt: skip
     anchor = sorted(
-        {(r["n"], r["anchor_median_ms"]) for r in rows if r["targets"] == rows[0]["targets"]}
+        {
+            (r["n"], r["anchor_median_ms"])
+            for r in rows
+            if r["targets"] == rows[0]["targets"] and r["anchor_median_ms"] is not None
+        }
     )
     ax.plot([a[0] for a in anchor], [a[1] for a in anchor], "k-x", lw=1,
             label="rps barrier certificate alone (anchor)")  # fmt: skip

@@ -13,7 +13,9 @@ The anchor, timed in the same run: the Robotarium's own barrier certificate
 ``rps.utilities.barrier_certificates.create_unicycle_barrier_certificate_with_boundary``
 (PyPI robotarium-python-simulator; the scenario's arena as its boundary) on the same poses
 and nominal commands, ``--anchor-calls`` calls at N <= 100 and fewer beyond (it takes
-seconds a call at N = 200).
+seconds a call at N = 200); above ``--anchor-max-n`` (200) it is not timed -- at N = 500 it
+builds a dense 124,750 x 1000 constraint matrix (over 3 GB with cvxopt's copies) -- and
+``anchor_median_ms`` is null.
 
 Prints one JSON object on stdout, ``{"results": [{"n", "targets", "step_median_ms",
 "step_p95_ms", "kalman_median_ms", "coverage_median_ms", "qp_median_ms", "anchor_median_ms",
@@ -78,6 +80,7 @@ def integrate_unicycle(poses: np.ndarray, commands: np.ndarray, dt: float) -> np
 
 
 def closed_loop(n: int, m: int, steps: int, warmup: int, seed: int, anchor_calls: int) -> dict:
+    """``anchor_calls = 0``: the anchor is not timed."""
     """Run the closed loop for ``warmup + steps`` steps and time it (module docstring)."""
     scenario = scenario_from_mapping(swarm_mapping(n, m, np.random.default_rng(0)))
     target_rng, sensor_rng, prior_rng = world_streams(seed)
@@ -122,7 +125,7 @@ def closed_loop(n: int, m: int, steps: int, warmup: int, seed: int, anchor_calls
     certificate = create_unicycle_barrier_certificate_with_boundary(
         boundary_points=np.array([a.xmin, a.xmax, a.ymin, a.ymax])
     )
-    anchor = []
+    anchor: list[float] = []
     for dxu, x in sampled:
         t0 = time.perf_counter()
         certificate(dxu.copy(), x.copy())
@@ -138,7 +141,7 @@ def closed_loop(n: int, m: int, steps: int, warmup: int, seed: int, anchor_calls
         "kalman_median_ms": float(np.median(ms_of["kalman"])),
         "coverage_median_ms": float(np.median(ms_of["coverage"])),
         "qp_median_ms": float(np.median(ms_of["qp"])),
-        "anchor_median_ms": float(1e3 * np.median(anchor)),
+        "anchor_median_ms": float(1e3 * np.median(anchor)) if anchor else None,
         "anchor_calls": len(anchor),
         "measurements_per_step": measured / steps,
         "filter_status": status,
@@ -155,19 +158,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--anchor-calls", type=int, default=20, help="anchor calls at N <= 100 (fewer beyond)"
     )
+    parser.add_argument("--anchor-max-n", type=int, default=200, help="no anchor above this N")
     args = parser.parse_args(argv)
     results = []
     started = time.perf_counter()
     for n in (int(s) for s in args.sizes.split(",")):
         for m in (int(s) for s in args.targets.split(",")):
             calls = args.anchor_calls if n <= 100 else max(2, args.anchor_calls * 100 // (n * 4))
+            if n > args.anchor_max_n:
+                calls = 0
             print(f"bench/step.py: N={n} M={m} ...", file=sys.stderr, flush=True)
             row = closed_loop(n, m, args.steps, args.warmup, args.seed, calls)
             results.append(row)
             print(
                 f"  step median {row['step_median_ms']:.2f} ms, p95 {row['step_p95_ms']:.2f} ms "
                 f"(kalman {row['kalman_median_ms']:.2f}, coverage {row['coverage_median_ms']:.2f}, "
-                f"qp {row['qp_median_ms']:.2f}); anchor {row['anchor_median_ms']:.1f} ms; "
+                f"qp {row['qp_median_ms']:.2f}); anchor {row['anchor_median_ms']} ms; "
                 f"{time.perf_counter() - started:.0f} s so far",
                 file=sys.stderr,
                 flush=True,
