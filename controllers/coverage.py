@@ -95,7 +95,6 @@ def coverage_state(
     boundary_spacing: float | None = None,
     mass_floor: float = DEFAULT_MASS_FLOOR,
     jacobian: bool = True,
-    geometry: CellGeometry | None = None,
     previous: Density | None = None,
 ) -> CoverageState:
     """Coverage state of robots at ``positions`` with weights ``f_pc(r_i)``.
@@ -115,12 +114,6 @@ def coverage_state(
         mass_floor: regulariser ``eps`` of the centroids (see module doc).
         jacobian: compute ``dc_dp`` and ``neighbors`` (False: both None, for callers
             that need only the centroids, such as dc/dt).
-        geometry: ``method="exact"``: the cells of these same ``positions``, ``weights``
-            and ``domain`` from an earlier call (its :attr:`CoverageState.geometry`), so
-            that a second density over the same cells -- the previous step's, for dc/dt
-            (38) -- needs no second cell construction.  The cells depend on the positions,
-            weights and domain only, so the result is the same as without it (it is not
-            checked against them: pass only the geometry of the same inputs).
         previous: another density (the previous step's), whose centroids on these same
             cells are returned as ``previous_centroids`` -- what dc/dt (38) needs -- from the
             same cell construction and, for many components, the same panels
@@ -167,7 +160,7 @@ def coverage_state(
                 "previous must be a GaussianMixture for method='exact', got "
                 f"{type(previous).__name__}"
             )
-        ex = exact_coverage(p, w, d, density, float(mass_floor), jacobian, geometry, previous)
+        ex = exact_coverage(p, w, d, density, float(mass_floor), jacobian, previous=previous)
         return _finite(
             CoverageState(
                 masses=ex.masses,

@@ -182,16 +182,17 @@ def _on_cells(
     atol = 1e-12 * min(mass_floor, 1e-2)
     G = comp.size
     prev_comp = None if previous is None else components(previous, d)
+    # one integration for both densities when they pair up component by component
+    paired = previous is not None and _pairs_with(mixture, previous)
     need = None
     if G >= SCREEN_FROM:
         need = needed_components(p, w, geo, mixture)[:, mixture.weights > 0]
-        paired = prev_comp is not None and _pairs_with(mixture, previous)
-        if paired:  # one integration for both densities: the cells need either's components
+        if paired:  # the cells need either density's components
             need |= needed_components(p, w, geo, previous)
         if need.all():
             need = None
     res_prev = None
-    if need is None and prev_comp is not None and _pairs_with(mixture, previous):
+    if need is None and paired:
         res, res_prev = _integrate_paired(pieces, plus, minus, n, dens, mixture, previous, d, atol)
     elif need is None:
         res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
@@ -251,13 +252,7 @@ def _integrate_paired(
     the call, so the panels are refined for the current density and its density nodes are
     the current one's."""
     G = mixture.weights.size
-    both = GaussianMixture(
-        np.concatenate((mixture.means, previous.means)),
-        np.concatenate((mixture.covariances, previous.covariances)),
-        np.concatenate((mixture.weights, previous.weights)),
-    )
-    comp = components(both, d)
-    comp = comp._replace(weight=np.concatenate((comp.weight[:G], np.zeros(G))))
+    comp = _riding_along(mixture, previous, d)
     res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
     current = PieceIntegrals(
         res.green[:, :, :G], res.green_abs[:, :, :G], res.nodes, res.panels, res.unconverged
@@ -266,6 +261,32 @@ def _integrate_paired(
         res.green[:, :, G:], res.green_abs[:, :, G:], [], res.panels, res.unconverged
     )
     return current, before
+
+
+def _riding_along(
+    mixture: GaussianMixture, previous: GaussianMixture | None, d: Domain
+) -> Components:
+    """The components of ``mixture`` followed by those of ``previous`` with weight 0: in one
+    :func:`integrate_pieces` call the previous components' integrals are computed on the
+    panels refined for ``mixture`` alone, and the density nodes are ``mixture``'s (the
+    previous density's weights are applied afterwards, in :func:`_moments`)."""
+    if previous is None:
+        return components(mixture, d)
+    G = mixture.weights.size
+    both = GaussianMixture(
+        np.concatenate((mixture.means, previous.means)),
+        np.concatenate((mixture.covariances, previous.covariances)),
+        np.concatenate((mixture.weights, previous.weights)),
+    )
+    comp = components(both, d)
+    return comp._replace(weight=np.concatenate((comp.weight[:G], np.zeros(G))))
+
+
+def _component(mixture: GaussianMixture, k: int) -> GaussianMixture:
+    """Component ``k`` of ``mixture`` alone."""
+    return GaussianMixture(
+        mixture.means[k : k + 1], mixture.covariances[k : k + 1], mixture.weights[k : k + 1]
+    )
 
 
 def _pairs_with(mixture: GaussianMixture, previous: GaussianMixture) -> bool:
@@ -352,15 +373,8 @@ def _integrate_screened(
         if idx.size == 0:
             continue
         k = keep[g]
-        mixtures = [mixture] if previous is None else [mixture, previous]
-        both = GaussianMixture(
-            np.concatenate([m.means[k : k + 1] for m in mixtures]),
-            np.concatenate([m.covariances[k : k + 1] for m in mixtures]),
-            np.concatenate([m.weights[k : k + 1] for m in mixtures]),
-        )
-        comp = components(both, d)
-        if previous is not None:
-            comp = comp._replace(weight=np.array([comp.weight[0], 0.0]))
+        before = None if previous is None else _component(previous, k)
+        comp = _riding_along(_component(mixture, k), before, d)
         sub = Pieces(
             frame=pieces.frame[idx], lo=pieces.lo[idx], hi=pieces.hi[idx], ends=pieces.ends[:, idx]
         )

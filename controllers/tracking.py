@@ -144,9 +144,15 @@ class MeasurementModel:
         d = np.linalg.norm(np.asarray(sensors, float) - np.asarray(target_position, float), axis=1)
         return d <= self.radii
 
+    def noise_scales(self, robots: ArrayLike, distances: ArrayLike) -> Array:
+        """The factors ``c_i = eta_i * max(d_i, min_distance)`` of ``R = c_i M_R`` (43), for
+        each of ``robots`` at its ``distances``."""
+        d = np.maximum(np.asarray(distances, dtype=np.float64), self.min_distance)
+        return self.eta[np.asarray(robots, dtype=np.int64)] * d
+
     def covariance(self, robot: int, distance: float) -> Array:
         """R_{n,i} = eta_i * max(d, min_distance) * M_R, eq. (43)."""
-        return self.eta[robot] * max(float(distance), self.min_distance) * self.M_R
+        return float(self.noise_scales(robot, distance)) * self.M_R
 
     def measure(self, x_true: ArrayLike, robot: int, distance: float, xi: ArrayLike) -> Array:
         """Measurement of ``x_true`` by ``robot`` at the true ``distance`` from a standard normal
@@ -303,9 +309,8 @@ class KalmanFilterBank:
             ms.sort(key=lambda m: m[0])
             robots = np.array([m[0] for m in ms], dtype=np.int64)
             dist = self._noise_distances(sensors, est, n, robots, [m[2] for m in ms])
-            # R_i = c_i M_R (43): c_i = eta_i max(d_i, d_min)
-            scales = model.eta[robots] * np.maximum(dist, model.min_distance)
             z = np.array([m[1] for m in ms])
+            scales = model.noise_scales(robots, dist)  # R_i = c_i M_R (43)
             est.x, est.P = information_update(est.x, est.P, z, scales, model.H, model.M_R)
             est.measured_by = tuple(robots.tolist())
 

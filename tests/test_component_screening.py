@@ -30,14 +30,14 @@ def team_and_targets(seed: int, n: int, g: int, smax: float):
     return np.array(pts), w, GaussianMixture(means, covs, rng.uniform(0.5, 1.5, g))
 
 
-def per_component_masses(p, w, mix, geometry):
+def per_component_masses(p, w, mix):
     """Each component's mass in each cell, integrated alone (one component: no screening)."""
     cols = []
     for k in range(mix.weights.size):
         one = GaussianMixture(
             mix.means[k : k + 1], mix.covariances[k : k + 1], mix.weights[k : k + 1]
         )
-        cols.append(coverage_state(p, w, D, one, jacobian=False, geometry=geometry).masses)
+        cols.append(coverage_state(p, w, D, one, jacobian=False).masses)
     return np.column_stack(cols)
 
 
@@ -48,7 +48,7 @@ def test_a_dropped_component_holds_less_than_the_bound_of_its_cell(seed, n, g, s
     full = coverage_state(p, w, D, mix)
     need = needed_components(p, w, full.geometry, mix)
     assert need.shape == (n, g)
-    each = per_component_masses(p, w, mix, full.geometry)
+    each = per_component_masses(p, w, mix)
     dropped = np.where(need, 0.0, each).max(axis=1)
     assert np.all(dropped <= SCREEN_RTOL * each.sum(axis=1))
 
@@ -106,7 +106,7 @@ def test_previous_centroids_are_the_previous_densitys_centroids(n, g):
         mix.weights,
     )
     both = coverage_state(p, w, D, mix, previous=prev)
-    alone = coverage_state(p, w, D, prev, jacobian=False, geometry=both.geometry)
+    alone = coverage_state(p, w, D, prev, jacobian=False)
     current = coverage_state(p, w, D, mix)
     np.testing.assert_allclose(both.previous_centroids, alone.centroids, rtol=0, atol=1e-7)
     np.testing.assert_allclose(both.centroids, current.centroids, rtol=0, atol=1e-7)

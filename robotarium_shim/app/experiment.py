@@ -357,7 +357,7 @@ def run_experiment(
                 step_time = time.perf_counter() - t0
                 r.set_velocities(np.arange(n), out_k.commands.T)
                 r.step()
-                cost = sensing_cost(scenario, controller, out_k, r.backend.lost())
+                cost = sensing_cost(scenario, controller, out_k, lost)
                 log.record(poses, truth, controller.kalman.estimates, measurements, out_k, cost)
                 log.step_time.append(step_time)  # every array of the log has one entry per step
                 if live is not None:

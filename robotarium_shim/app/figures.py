@@ -68,10 +68,9 @@ def draw_snapshot(
         Rectangle((a.xmin, a.ymin), a.xmax - a.xmin, a.ymax - a.ymin, fill=False, ec="k", lw=1.2)
     )
     _draw_zone(ax, scenario)
-    for line in cell_boundary_polylines(pts, weights, a.bounds):
-        ax.plot(line[:, 0], line[:, 1], "k-", lw=0.4 if scenario.n_robots > LARGE_TEAM else 1.0,
-                zorder=3)  # fmt: skip
     large = scenario.n_robots > LARGE_TEAM
+    for line in cell_boundary_polylines(pts, weights, a.bounds):
+        ax.plot(line[:, 0], line[:, 1], "k-", lw=0.4 if large else 1.0, zorder=3)
     for n in range(truth.shape[0]):
         ax.add_patch(
             _cov_ellipse(
