@@ -156,7 +156,10 @@ def write_estimation_error(path: Path, scenario: Scenario, arrays: dict) -> None
     """Fig. 4: each target's x and y position error with its 2-sigma band."""
     truth, est, cov = arrays["truth"], arrays["estimates"], arrays["covariances"]
     k, m = truth.shape[:2]
-    fig, axes = plt.subplots(m, 2, figsize=(9, 2.4 * m), dpi=150, sharex=True, squeeze=False)
+    # constrained layout keeps the title clear of the first row however many targets
+    fig, axes = plt.subplots(
+        m, 2, figsize=(9, 2.4 * m), dpi=150, sharex=True, squeeze=False, layout="constrained"
+    )
     steps = np.arange(1, k + 1)
     for n in range(m):
         for axis, name in enumerate("xy"):
@@ -181,7 +184,8 @@ def write_estimation_error(path: Path, scenario: Scenario, arrays: dict) -> None
 
 def save(fig, path: Path) -> None:
     """Lay out, write atomically (a half-written PNG never replaces a good one), close."""
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     try:
         with replacing(path) as tmp:
             fig.savefig(tmp)
