@@ -1,8 +1,13 @@
 """Test-session configuration.
 
-Hypothesis draws new examples on every local run.  CI sets ``HYPOTHESIS_PROFILE=ci``:
-the same examples every run (``derandomize``), so a landing is never decided by a lucky
-or unlucky draw; a failure found locally is saved in ``.hypothesis/`` and replayed.
+Hypothesis runs one profile everywhere, the README's test command and CI alike:
+``deterministic`` draws the same examples on every run (``derandomize``: seeded from each
+test's own source), keeps no example database (nothing from an earlier run is replayed, and
+parallel workers share no files), and has no deadline or too-slow health check (both are
+wall-clock limits, which a busy machine breaks).  Random exploration is opt-in:
+``HYPOTHESIS_PROFILE=explore python -m pytest`` draws new examples each run and saves what
+fails in ``.hypothesis/`` to replay it.  A failure found that way is a defect to fix (at the
+root, or in the test's oracle), then kept as an ``@example`` in the test.
 """
 
 from __future__ import annotations
@@ -10,10 +15,20 @@ from __future__ import annotations
 import os
 
 import pytest
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 
-settings.register_profile("ci", derandomize=True, print_blob=True)
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+_WALL_CLOCK_FREE = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow]}
+settings.register_profile(
+    "deterministic", derandomize=True, database=None, print_blob=True, **_WALL_CLOCK_FREE
+)
+settings.register_profile("explore", derandomize=False, print_blob=True, **_WALL_CLOCK_FREE)
+PROFILES = ("deterministic", "explore")
+_profile = os.environ.get("HYPOTHESIS_PROFILE", "deterministic")
+if _profile not in PROFILES:
+    raise pytest.UsageError(
+        f"HYPOTHESIS_PROFILE={_profile!r}: expected one of {', '.join(PROFILES)}"
+    )
+settings.load_profile(_profile)
 
 
 @pytest.fixture(scope="module")
