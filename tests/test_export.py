@@ -10,6 +10,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from robotarium_shim.app.export import (
@@ -23,23 +24,13 @@ from robotarium_shim.app.export import (
 )
 from robotarium_shim.app.scenario_io import load_scenario_with_source
 from robotarium_shim.app.submission_check import ACCEPTED_EXTENSIONS
-
-FORBIDDEN = ("osqp", "cvxpy", "pymavlink", "control", "mavsdk", "robotarium_shim", "hypothesis",
-             "controllers", "vehicles")  # fmt: skip
+from tests.parity.record_return import runner
 
 # Runs main.py as the Robotarium would, with an import hook that refuses everything the
 # Robotarium does not have, and reports where the controller modules came from.
-RUNNER = textwrap.dedent(
-    f"""
-    import importlib.abc, json, runpy, sys
-    class Refuse(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name.split(".")[0] in {FORBIDDEN!r}:
-                raise ImportError("not available on the Robotarium: " + name)
-            return None
-    sys.meta_path.insert(0, Refuse())
-    runpy.run_path("main.py", run_name="__main__")
-    import hetcov_tracker, hetcov_scenario
+RUNNER = runner(
+    """
+    import json, hetcov_tracker, hetcov_scenario
     print("MODULES " + json.dumps([hetcov_tracker.__file__, hetcov_scenario.__file__]))
     """
 )
@@ -53,7 +44,12 @@ def test_closure_has_the_controller_and_nothing_of_the_shim():
         and "vehicles.targets" in mods
     )
     assert "controllers.safety_filter_cvxpy" not in mods
-    assert not any(m.startswith("robotarium_shim") for m in mods)
+    # of the shim only the run's records, metrics and files (shared with hetcov run)
+    shim = {m for m in mods if m.startswith("robotarium_shim")}
+    assert shim == {
+        f"robotarium_shim.app.{m}"
+        for m in ("atomic", "interrupts", "metrics", "run_files", "runlog")
+    }
 
 
 def test_sources_are_made_python39_compatible():
@@ -159,17 +155,30 @@ def test_exported_submission_runs_clean_under_pypi_rps_alone(paper_export, tmp_p
     assert all(str(alone) in path for path in modules)  # the copies, not hetcov's
     rmse = json.loads(run.stdout.split("final position RMSE per target (m):", 1)[1].splitlines()[0])
     assert all(e <= 0.05 for e in rmse)
+    # its records, in the working folder, as the Robotarium returns them (no pickle)
+    assert (
+        run.stdout.startswith("hetcov start: export=") and "hetcov summary: completed" in run.stdout
+    )
+    steps = np.load(alone / "hetcov_steps_000.npy", allow_pickle=False)
+    assert steps.shape == (1000,) and np.all(steps["run_id"] == steps["run_id"][0])
+    assert np.load(alone / "hetcov_meta.npy", allow_pickle=False).dtype.kind == "U"
 
 
-def test_cli_export_prints_the_files_and_checks_them(tmp_path, capsys):
+def test_cli_export_prints_the_files_and_checks_them(tmp_path, capsys, monkeypatch):
+    from robotarium_shim.app import export
     from robotarium_shim.app.cli import main
 
+    # the start-up estimate (three simulated 2.x drives) has its own tests
+    monkeypatch.setattr(export, "startup_drive_steps", lambda scenario: [800, 1000])
     assert main(["export", "robotarium", "--out", str(tmp_path / "sub")]) == 0
     out = capsys.readouterr().out
     files = sorted((tmp_path / "sub").iterdir())
     size = sum(f.stat().st_size for f in files) / 1000
     assert f"wrote a Robotarium submission of {len(files)} files ({size:.1f} kB)" in out
     assert "rps: No errors in your simulation!" in out and "the Robotarium's rules are met" in out
+    form = out.split("the Robotarium's experiment form:\n", 1)[1].splitlines()
+    assert form[0] == "  number of robots: 5" and form[2] == "  main file: main.py"
+    assert form[1].startswith("  estimated duration: 66 s (33 s for 1000 steps by the checking run")
     assert main(["export", "robotarium", "--out", str(tmp_path / "sub")]) == 2  # not empty any more
     assert main(["export", "robotarium", "--no-check", "--out", str(tmp_path / "b")]) == 0
     assert "checking it" not in capsys.readouterr().out

@@ -101,6 +101,8 @@ def _run(args: argparse.Namespace) -> int:
             options["vehicle_kinds"] = args.vehicles
     for warning in team_fit_warnings(scenario):
         print(f"hetcov: warning: {warning}", file=sys.stderr)
+    if args.video and not _video_available():
+        return 2
     try:
         with solver_output_to_stderr():
             result = run_experiment(
@@ -122,6 +124,10 @@ def _run(args: argparse.Namespace) -> int:
     except (BackendError, ValueError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
         return 1
+    files = list(result.files)
+    if args.video and len(result.log):
+        files += _write_video(result.out_dir, scenario, result.log.arrays(), result.write_errors,
+                              quiet=args.quiet)  # fmt: skip
     m = result.metrics
     summary = {
         key: m[key]
@@ -142,7 +148,7 @@ def _run(args: argparse.Namespace) -> int:
         if key in m
     }
     print(json.dumps(summary, indent=1))
-    print(f"wrote into {result.out_dir}: {', '.join(f.name for f in result.files)}")
+    print(f"wrote into {result.out_dir}: {', '.join(f.name for f in files)}")
     for name, why in result.write_errors.items():
         print(f"hetcov: could not write {result.out_dir / name}: {why}", file=sys.stderr)
     relaxed = m["safety_filter"]["relaxed"] + m["safety_filter"]["braked"]
@@ -158,8 +164,38 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _video_available() -> bool:
+    """Whether the video encoder is installed (else one line on stderr)."""
+    from robotarium_shim.app.video import VideoUnavailable, encoder
+
+    try:
+        encoder()
+    except VideoUnavailable as exc:
+        print(f"hetcov: --video: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def _write_video(
+    out: Path, scenario, arrays: dict, write_errors: dict[str, str], *, quiet: bool
+) -> list[Path]:
+    """Write ``run.mp4`` of a run into ``out``: ``[its path]``, or ``[]`` with the reason in
+    ``write_errors``."""
+    from robotarium_shim.app.video import VIDEO_FILE, write_video
+
+    try:
+        write_video(out / VIDEO_FILE, scenario, arrays, progress=not quiet)
+    except OSError as exc:
+        write_errors[VIDEO_FILE] = str(exc)
+        return []
+    except KeyboardInterrupt:
+        write_errors[VIDEO_FILE] = "skipped: interrupted while encoding the video"
+        return []
+    return [out / VIDEO_FILE]
+
+
 def _export(args: argparse.Namespace) -> int:
-    from robotarium_shim.app.export import ExportError, export_robotarium
+    from robotarium_shim.app.export import ExportError, experiment_form, export_robotarium
 
     try:
         files = export_robotarium(args.scenario, args.out)
@@ -172,10 +208,16 @@ def _export(args: argparse.Namespace) -> int:
     for f in files:
         print(f"  {f.name}")
     print("upload all of these files (no folders), main.py as the main file")
-    if args.no_check:
-        return 0
-    print(f"checking it (hetcov robotarium check {args.out}):")
-    return _check(args.out, args, env={"HETCOV_SHOW_FIGURE": "0", "HETCOV_REAL_TIME": "0"})
+    rc, verdict = 0, None
+    if not args.no_check:
+        print(f"checking it (hetcov robotarium check {args.out}):")
+        env = {"HETCOV_SHOW_FIGURE": "0", "HETCOV_REAL_TIME": "0"}
+        rc, report = _check_report(args.out, args, env=env)
+        verdict = None if report is None else report.verdict
+    print("the Robotarium's experiment form:")
+    for line in experiment_form(args.scenario, verdict):
+        print(line)
+    return rc
 
 
 def _write_swarm(args: argparse.Namespace) -> int:
@@ -387,6 +429,61 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
     check.add_argument("folder", type=Path, metavar="DIR", help="the submission folder")
     _add_check_options(check, main=True)
     check.set_defaults(func=_robotarium_check)
+    results = rsub.add_parser(
+        "results",
+        help="turn what the Robotarium returned for a hetcov export into metrics, figures and "
+        "a comparison with the simulator",
+        description="DIR holds what the Robotarium returns for a run of `hetcov export "
+        "robotarium`: the data files hetcov_steps_000.npy (one per 1000 steps) and hetcov_meta.npy, and log.txt. Writes "
+        "into OUT what `hetcov run` writes (metrics.json, trajectory.npz, scenario.toml, the "
+        "four figures), OUT/sim/ (the same scenario, seed and controller in the local "
+        "simulator of the run's rps generation, from the run's first poses) and "
+        "sim_vs_real.json and sim_vs_real.png. Bad input: one line naming the file, exit "
+        "status 2, nothing written.",
+    )
+    results.add_argument("folder", type=Path, metavar="DIR", help="the returned files")
+    results.add_argument("--out", type=Path, required=True, help="output folder")
+    results.add_argument("--scenario", default=None,
+                         help="refuse DIR unless it is a run of this scenario (built-in name or "
+                         "TOML file), compared by hash")  # fmt: skip
+    results.add_argument("--video", action="store_true",
+                         help="also write run.mp4 of the returned run (pip install "
+                         "'hetcov[video]')")  # fmt: skip
+    results.add_argument("--quiet", action="store_true", help="no progress bars")
+    results.set_defaults(func=_robotarium_results)
+
+
+def _robotarium_results(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from robotarium_shim.app.experiment import OutputError
+    from robotarium_shim.app.results import robotarium_results
+    from robotarium_shim.app.run_files import ReturnedDataError
+
+    if args.video and not _video_available():
+        return 2
+    try:
+        with solver_output_to_stderr():
+            report = robotarium_results(args.folder, args.out, scenario=args.scenario,
+                                        video=args.video, progress=not args.quiet)  # fmt: skip
+    except (ReturnedDataError, OutputError) as exc:
+        print(f"hetcov: {exc}", file=sys.stderr)
+        return 2
+    m, c = report.metrics, report.comparison
+    print(json.dumps({key: m[key] for key in ("steps", "requested_steps", "completed", "seed",
+                                              "collisions", "final_rmse", "nees")}, indent=1))  # fmt: skip
+    print(f"returned against simulated (rps {c['generation']}, {c['steps']} steps): position "
+          f"deviation max {c['deviation_m']['max'] * 1e3:.3g} mm (robot "
+          f"{c['deviation_m']['robot_of_max']}, step {c['deviation_m']['step_of_max']}), start "
+          f"offset {c['start_offset_m'] * 1e3:.3g} mm")  # fmt: skip
+    print(f"wrote into {args.out}: {', '.join(f.name for f in report.files)}, "
+          f"{args.out / 'sim'}/")  # fmt: skip
+    for name, why in report.write_errors.items():
+        print(f"hetcov: could not write {args.out / name}: {why}", file=sys.stderr)
+    if not m["completed"]:
+        print(f"hetcov: {m['error']}", file=sys.stderr)
+    return 1 if report.write_errors else 0
 
 
 def _add_check_options(parser: argparse.ArgumentParser, *, main: bool) -> None:
@@ -413,6 +510,12 @@ def _add_check_options(parser: argparse.ArgumentParser, *, main: bool) -> None:
 
 
 def _check(folder: Path, args: argparse.Namespace, env: dict[str, str] | None = None) -> int:
+    return _check_report(folder, args, env)[0]
+
+
+def _check_report(folder: Path, args: argparse.Namespace, env: dict[str, str] | None = None):
+    """Check ``folder``, print the report: the exit status and the report (None if the
+    folder could not be checked)."""
     from robotarium_shim.app.submission_check import check_submission, print_report
 
     try:
@@ -426,9 +529,9 @@ def _check(folder: Path, args: argparse.Namespace, env: dict[str, str] | None = 
         )
     except (NotADirectoryError, ValueError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
-        return 2
+        return 2, None
     print_report(report, folder)
-    return 0 if report.ok else 1
+    return (0 if report.ok else 1), report
 
 
 def _robotarium_check(args: argparse.Namespace) -> int:
@@ -491,6 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_variant_option(run)
     run.add_argument("--show", action="store_true", help="open a live matplotlib window")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--video", action="store_true",
+                     help="also write run.mp4, one frame per step at the Robotarium's 0.033 s "
+                     "(needs the video extra: pip install 'hetcov[video]')")  # fmt: skip
     run.add_argument("--backend", choices=("sim", "mavlink", "mixed"), default="sim",
                      help="sim: local simulator; mixed: ground robots simulated, aerial robots flown "
                      "through MAVLink; mavlink: every robot flown (default: sim)")  # fmt: skip

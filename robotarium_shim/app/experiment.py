@@ -20,8 +20,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import signal
-import threading
 import time
 import traceback
 from collections.abc import Callable, Mapping
@@ -33,10 +31,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.config import Scenario, draw_priors
-from controllers.coverage import coverage_state
-from controllers.tracker import CoverageTracker, measurement_model, zone_from_config
+from controllers.tracker import CoverageTracker, measurement_model
 from robotarium_shim.app.atomic import replacing
+from robotarium_shim.app.interrupts import Interrupted, interrupt_signals
+from robotarium_shim.app.metrics import compute_metrics, sensing_cost
 from robotarium_shim.app.progress import Progress
+from robotarium_shim.app.runlog import RunLog
 from robotarium_shim.app.scenario_io import write_scenario
 from robotarium_shim.backends.base import BackendError
 from robotarium_shim.backends.registry import create_backend
@@ -45,68 +45,6 @@ from robotarium_shim.rps.robotarium import Robotarium
 from vehicles.targets import VirtualTargets, world_streams
 
 Array = NDArray[np.float64]
-
-
-@dataclass
-class RunLog:
-    """Per-step records of a run (lists of arrays, stacked on save)."""
-
-    poses: list[Array] = field(default_factory=list)
-    points: list[Array] = field(default_factory=list)
-    truth: list[Array] = field(default_factory=list)
-    estimates: list[Array] = field(default_factory=list)
-    covariances: list[Array] = field(default_factory=list)
-    measured: list[NDArray[np.bool_]] = field(default_factory=list)
-    cost: list[float] = field(default_factory=list)
-    centroids: list[Array] = field(default_factory=list)
-    u_nominal: list[Array] = field(default_factory=list)
-    u_safe: list[Array] = field(default_factory=list)
-    commands: list[Array] = field(default_factory=list)
-    filter_status: list[str] = field(default_factory=list)
-    zone_active: list[NDArray[np.bool_]] = field(default_factory=list)
-    arena_active: list[NDArray[np.bool_]] = field(default_factory=list)
-    pair_active: list[NDArray[np.bool_]] = field(default_factory=list)
-    step_time: list[float] = field(default_factory=list)
-
-    def __len__(self) -> int:
-        return len(self.cost)
-
-    def record(
-        self, poses: Array, truth: Array, estimates, measurements, out_k, cost: float
-    ) -> None:
-        """Append one step: the poses it started from, the true target states, the filter's
-        posteriors, who measured whom, what the controller produced (``StepOutput``) and
-        the cost (17) (:func:`sensing_cost`)."""
-        n = poses.shape[0]
-        self.poses.append(poses)
-        self.points.append(out_k.points)
-        self.truth.append(truth)
-        self.estimates.append(np.array([e.x for e in estimates]))
-        self.covariances.append(np.array([e.P for e in estimates]))
-        measured = np.zeros((len(estimates), n), dtype=bool)
-        for m in measurements:
-            measured[m.target, m.robot] = True
-        self.measured.append(measured)
-        self.cost.append(float(cost))
-        self.centroids.append(out_k.coverage.centroids)
-        self.u_nominal.append(out_k.u_nominal)
-        self.u_safe.append(out_k.u_safe)
-        self.commands.append(out_k.commands)
-        self.filter_status.append(out_k.safety.status)
-        active = out_k.safety.active
-        none = np.zeros(n, dtype=bool)
-        self.zone_active.append(none if active is None else active.zone)
-        self.arena_active.append(none if active is None else active.arena)
-        self.pair_active.append(none if active is None else active.pair)
-
-    def arrays(self) -> dict[str, Array]:
-        out: dict[str, Array] = {}
-        for name, values in self.__dict__.items():
-            if name == "filter_status":
-                out[name] = np.array(values, dtype="U10")
-            elif values:
-                out[name] = np.asarray(values)
-        return out
 
 
 @dataclass(frozen=True)
@@ -118,145 +56,6 @@ class RunResult:
     out_dir: Path
     files: tuple[Path, ...] = ()
     write_errors: dict[str, str] = field(default_factory=dict)
-
-
-def compute_metrics(
-    scenario: Scenario,
-    log: RunLog,
-    errors: dict[str, int],
-    seed: int,
-    final_points: Array | None = None,
-) -> dict:
-    """The run's metrics (see README, "Outputs")."""
-    k = len(log)
-    metrics: dict = {"scenario": scenario.name, "steps": k, "seed": seed}
-    metrics["cost"] = [float(c) for c in log.cost]
-    pts = np.asarray(log.points) if k else np.zeros((0, scenario.n_robots, 2))
-    if final_points is not None:
-        pts = np.concatenate((pts, final_points[None]), axis=0)
-    n = scenario.n_robots
-    if n > 1 and pts.shape[0]:
-        i, j = np.triu_indices(n, k=1)
-        d = np.linalg.norm(pts[:, i] - pts[:, j], axis=2)
-        metrics["min_pairwise_distance"] = float(d.min())
-    else:
-        metrics["min_pairwise_distance"] = None
-    margins = []
-    for r_idx, robot in enumerate(scenario.robots):
-        for zname in robot.zones:
-            zone = zone_from_config(scenario.zone(zname))
-            margins += [float(zone.barrier(p)[0].min()) for p in pts[:, r_idx]]
-    metrics["min_zone_margin"] = min(margins) if margins else None
-    metrics["collisions"] = int(errors.get("collision", 0))
-    metrics["boundary_violations"] = int(errors.get("boundary", 0))
-    metrics["actuator_limit_violations"] = int(errors.get("actuator", 0))
-    within, rmse = [], []
-    if k:
-        truth = np.asarray(log.truth)
-        est = np.asarray(log.estimates)
-        cov = np.asarray(log.covariances)
-        err = est[:, :, :2] - truth[:, :, :2]
-        sig = np.sqrt(np.stack((cov[:, :, 0, 0], cov[:, :, 1, 1]), axis=-1))
-        for n_t in range(truth.shape[1]):
-            after = _after(k, NEES_FROM)
-            e, s = np.abs(err[after, n_t]), sig[after, n_t]
-            within.append(float(np.mean(e <= 2.0 * s)))
-            last = err[-FINAL_STEPS:, n_t]
-            rmse.append(float(np.sqrt(np.mean(np.sum(last * last, axis=1)))))
-    metrics["within_2sigma"] = within
-    metrics["final_rmse"] = rmse
-    t = np.asarray(log.step_time) * 1e3
-    metrics["step_time_ms"] = (
-        {"median": float(np.median(t)), "p95": float(np.percentile(t, 95)), "max": float(t.max())}
-        if t.size
-        else {"median": None, "p95": None, "max": None}
-    )
-    statuses = np.asarray(log.filter_status)
-    metrics["safety_filter"] = {
-        s: int(np.sum(statuses == s)) for s in ("solved", "recovering", "relaxed", "braked")
-    }
-    metrics["final_cost"] = float(np.mean(log.cost[-FINAL_STEPS:])) if k else None
-    if k:  # steps in which a barrier row binds / the filter changed a nominal velocity at all
-        rows = (np.asarray(a).any(axis=1) for a in (log.zone_active, log.arena_active,
-                                                     log.pair_active))  # fmt: skip
-        metrics["safety_filter"]["barrier_steps"] = int(np.sum(np.logical_or.reduce(list(rows))))
-        change = np.abs(np.asarray(log.u_safe) - np.asarray(log.u_nominal)).max(axis=(1, 2))
-        metrics["safety_filter"]["changed_steps"] = int(np.sum(change > INTERVENTION_TOL))
-    if k:
-        measured = np.asarray(log.measured)
-        metrics["measurement_steps"] = [
-            int(np.sum(np.any(measured[:, n_t], axis=1))) for n_t in range(measured.shape[1])
-        ]
-        metrics.update(team_metrics(log, pts))
-        metrics["nees"] = position_nees(log)
-    return metrics
-
-
-# Robot and team shares are taken after the first SHARE_FROM steps (the approach), the
-# NEES after NEES_FROM (the prior's transient), as in the README's "Outputs".
-SHARE_FROM = 200
-NEES_FROM = 100
-# final_rmse and final_cost are taken over the last FINAL_STEPS steps; the safety filter
-# changed a step's velocities where it moved one by more than INTERVENTION_TOL (m/s), which
-# includes the wheel limits; its barriers intervened where a zone, arena or pair row binds.
-FINAL_STEPS = 200
-INTERVENTION_TOL = 1e-6
-
-
-def sensing_cost(scenario: Scenario, controller: CoverageTracker, out_k, lost) -> float:
-    """The cost (17) of this step with the scenario's weights f_pc(r): the controller's own
-    cost, or, when it partitions with other weights (the ``homogeneous`` variant), (17)
-    evaluated at its points under its posterior, so that costs compare across variants."""
-    weights = scenario.sensing_weights()
-    if np.array_equal(weights, controller.weights):
-        return float(out_k.coverage.cost)
-    active = np.setdiff1d(np.arange(weights.size), np.asarray(lost, dtype=np.int64))
-    c = scenario.controller
-    state = coverage_state(
-        out_k.points[active], weights[active], scenario.arena.bounds, out_k.density,
-        c.coverage_method, c.grid_resolution, mass_floor=c.mass_floor, jacobian=False,
-    )  # fmt: skip
-    return float(state.cost)
-
-
-def _after(k: int, start: int) -> slice:
-    """Steps after ``start``, or all of them for a run too short to have any."""
-    return slice(start, None) if k > start else slice(0, None)
-
-
-def team_metrics(log: RunLog, points: Array) -> dict:
-    """``per_robot`` (path length of the controlled point, measuring share, steps with an
-    active zone / arena / pair row) and ``multi_robot_fraction`` per target."""
-    k = len(log)
-    measured = np.asarray(log.measured)  # (K, M, N)
-    later = measured[_after(k, SHARE_FROM)]
-    path = np.linalg.norm(np.diff(points, axis=0), axis=2).sum(axis=0)
-    zone, arena, pair = (
-        np.asarray(a) for a in (log.zone_active, log.arena_active, log.pair_active)
-    )
-    per_robot = [
-        {
-            "robot": i + 1,
-            "distance_travelled": float(path[i]),
-            "measuring_fraction": float(np.mean(np.any(later[:, :, i], axis=1))),
-            "zone_active_steps": int(zone[:, i].sum()),
-            "arena_active_steps": int(arena[:, i].sum()),
-            "pair_active_steps": int(pair[:, i].sum()),
-        }
-        for i in range(measured.shape[2])
-    ]
-    multi = [float(np.mean(later[:, n].sum(axis=1) >= 2)) for n in range(measured.shape[1])]
-    return {"per_robot": per_robot, "multi_robot_fraction": multi}
-
-
-def position_nees(log: RunLog) -> list[float]:
-    """Mean position NEES per target, ``e^T P[:2,:2]^-1 e`` (expectation 2 for a consistent
-    filter), over the steps after ``NEES_FROM``."""
-    k = len(log)
-    err = (np.asarray(log.estimates) - np.asarray(log.truth))[_after(k, NEES_FROM), :, :2]
-    cov = np.asarray(log.covariances)[_after(k, NEES_FROM), :, :2, :2]
-    nees = np.einsum("kni,kni->kn", err, np.linalg.solve(cov, err[..., None])[..., 0])
-    return [float(v) for v in nees.mean(axis=0)]
 
 
 def run_experiment(
@@ -271,6 +70,7 @@ def run_experiment(
     backend: str = "sim",
     backend_options: Mapping[str, Any] | None = None,
     robotarium_factory: Callable[..., Robotarium] | None = None,
+    qp_solver: str = "auto",
 ) -> RunResult:
     """Run ``scenario`` and write its outputs into ``out_dir``.
 
@@ -290,6 +90,8 @@ def run_experiment(
             their ``log_dir`` and ``mixed`` flies the scenario's aerial robots unless
             ``aerial`` says otherwise.
         robotarium_factory: builds the Robotarium object (overrides ``backend``).
+        qp_solver: the safety filter's QP back end (:meth:`CoverageTracker.from_scenario`;
+            ``"cvxopt"`` is the exported submission's).
     """
     out = Path(out_dir)
     steps = scenario.run.steps if steps is None else int(steps)
@@ -325,7 +127,9 @@ def run_experiment(
             chosen.close()  # lands what it flew and stops the emulators it started
         raise
     try:
-        controller = CoverageTracker.from_scenario(scenario, drives=r.backend.kinds())
+        controller = CoverageTracker.from_scenario(
+            scenario, drives=r.backend.kinds(), qp_solver=qp_solver
+        )
         targets = VirtualTargets.from_scenario(scenario)
         sensing = measurement_model(scenario)
         live = None
@@ -440,30 +244,6 @@ class OutputError(ValueError):
     """The output folder cannot be used (not a folder, not writable)."""
 
 
-class Interrupted(KeyboardInterrupt):
-    """SIGTERM or SIGHUP during a run: handled like Ctrl-C (what was logged is written)."""
-
-
-@contextlib.contextmanager
-def interrupt_signals():
-    """Turn SIGTERM and SIGHUP into :class:`Interrupted` while a run steps (main thread only;
-    elsewhere the signals keep their handlers)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise Interrupted(signal.Signals(signum).name)
-
-    wanted = [getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)]
-    previous = {sig: signal.signal(sig, handler) for sig in wanted}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-
-
 def prepare_output(out: Path) -> None:
     """Create ``out``, check that files can be written there (before the first step), and
     remove what an earlier run left there under this run's file names, so that a failed run
@@ -473,6 +253,7 @@ def prepare_output(out: Path) -> None:
         OutputError: ``out`` is a file, or cannot be created or written.
     """
     from robotarium_shim.app.figures import FIGURES
+    from robotarium_shim.app.video import VIDEO_FILE
 
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a folder")
@@ -483,7 +264,7 @@ def prepare_output(out: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise OutputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
-    for name in (*RUN_FILES, *(name for name, _ in FIGURES)):
+    for name in (*RUN_FILES, *(name for name, _ in FIGURES), VIDEO_FILE):
         (out / name).unlink(missing_ok=True)
 
 

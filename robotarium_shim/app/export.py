@@ -4,11 +4,13 @@ The Robotarium's upload form takes files, no folders, so the submission is flat:
 
 * ``main.py`` (robotarium_shim/app/submission/main.py), the main file;
 * ``hetcov_scenario.py``: the validated scenario mapping as a Python literal;
-* ``hetcov_<name>.py`` for each module ``controllers.<name>`` / ``vehicles.<name>`` of
-  the import closure of ``controllers.tracker`` and ``vehicles.targets``, with the
-  imports between them rewritten to the flat names (``from controllers.tracker import
-  X`` becomes ``from hetcov_tracker import X``).  The prefix keeps the names clear of
-  the standard library and the Robotarium's own packages.
+* ``hetcov_<name>.py`` for each module ``controllers.<name>`` / ``vehicles.<name>`` /
+  ``robotarium_shim.app.<name>`` of the import closure of ``controllers.tracker``,
+  ``vehicles.targets``, ``robotarium_shim.app.run_files`` (the run's records, metrics and
+  files) and ``robotarium_shim.app.interrupts`` (SIGTERM), shared with ``hetcov run``, with the imports between them rewritten to the
+  flat names (``from controllers.tracker import X`` becomes ``from hetcov_tracker import
+  X``).  The prefix keeps the names clear of the standard library and the Robotarium's
+  own packages.
 
 Nothing else of hetcov.  A top-level class or function of a copied module that imports
 what the Robotarium lacks (OSQP's back end) is replaced by a stub that raises
@@ -21,14 +23,17 @@ from __future__ import annotations
 import ast
 import pprint
 import re
-from importlib import resources
+from importlib import metadata, resources
 from pathlib import Path
 
 from robotarium_shim.app.scenario_io import load_scenario_with_source
 from robotarium_shim.app.submission_check import unavailable_imports
 
-ROOT_MODULES = ("controllers.tracker", "vehicles.targets")
+ROOT_MODULES = ("controllers.tracker", "vehicles.targets", "robotarium_shim.app.run_files",
+                "robotarium_shim.app.interrupts")  # fmt: skip
 PACKAGES = ("controllers", "vehicles")
+#: The one package of robotarium_shim whose modules may be copied (those the roots import).
+APP_PACKAGE = "robotarium_shim.app"
 FLAT_PREFIX = "hetcov_"
 SCENARIO_MODULE = FLAT_PREFIX + "scenario"
 _STRICT = re.compile(r",\s*strict=(True|False)")
@@ -39,7 +44,7 @@ class ExportError(ValueError):
 
 
 def _source_path(module: str) -> Path:
-    package, _, name = module.partition(".")
+    package, _, name = module.rpartition(".")
     return Path(str(resources.files(package))) / f"{name}.py"
 
 
@@ -52,7 +57,8 @@ def _imported_names(node: ast.AST) -> list[str]:
 
 
 def _is_hetcov_module(name: str) -> bool:
-    return name.split(".")[0] in PACKAGES and name.count(".") == 1
+    package, _, module = name.rpartition(".")
+    return bool(module) and (package in PACKAGES or package == APP_PACKAGE)
 
 
 def module_closure(roots: tuple[str, ...] = ROOT_MODULES) -> list[str]:
@@ -71,8 +77,9 @@ def module_closure(roots: tuple[str, ...] = ROOT_MODULES) -> list[str]:
 
 
 def flat_name(module: str) -> str:
-    """The flat module name of ``controllers.<name>`` or ``vehicles.<name>``."""
-    return FLAT_PREFIX + module.partition(".")[2]
+    """The flat module name of ``controllers.<name>``, ``vehicles.<name>`` or
+    ``robotarium_shim.app.<name>``."""
+    return FLAT_PREFIX + module.rpartition(".")[2]
 
 
 def python39_source(text: str) -> str:
@@ -87,7 +94,11 @@ def flat_source(text: str, module: str = "<source>") -> str:
     """
     lines = text.splitlines(keepends=True)
     for node in ast.walk(ast.parse(text)):
-        hetcov = [name for name in _imported_names(node) if name.split(".")[0] in PACKAGES]
+        hetcov = [
+            name
+            for name in _imported_names(node)
+            if name.split(".")[0] in PACKAGES or name.startswith(APP_PACKAGE + ".")
+        ]
         if not hetcov:
             continue
         if not isinstance(node, ast.ImportFrom) or not _is_hetcov_module(hetcov[0]):
@@ -137,8 +148,17 @@ def robotarium_source(text: str, local_modules: set[str], module: str = "<source
     return "".join(lines)
 
 
+def hetcov_version() -> str:
+    """The installed hetcov's version (stamped into the export and its records)."""
+    try:
+        return metadata.version("hetcov")
+    except metadata.PackageNotFoundError:  # a source tree that was never installed
+        return "unknown"
+
+
 def scenario_source(mapping: dict, name: str) -> str:
-    """The module ``hetcov_scenario``: ``SCENARIO``, the mapping as a Python literal.
+    """The module ``hetcov_scenario``: ``SCENARIO``, the mapping as a Python literal, and
+    ``HETCOV_VERSION``, the exporting hetcov's version.
 
     Raises ``ExportError`` when the mapping holds a value with no literal (inf, a date).
     """
@@ -152,6 +172,7 @@ def scenario_source(mapping: dict, name: str) -> str:
     return (
         f'"""The scenario {name!r} of this submission, validated by hetcov.\n\n'
         'Written by `hetcov export robotarium`; main.py reads ``SCENARIO``."""\n\n'
+        f"HETCOV_VERSION = {hetcov_version()!r}\n\n"
         f"SCENARIO = {literal}\n"
     )
 
@@ -189,3 +210,74 @@ def export_robotarium(scenario: str | Path, out_dir: str | Path) -> list[Path]:
         (out / name).write_text(text, encoding="utf-8")
         written.append(out / name)
     return written
+
+
+#: Simulated starts of rps 2.x's drive to the initial poses behind the duration estimate.
+STARTUP_STARTS = 3
+_APPROXIMATELY = re.compile(r"approximately ([\d.]+) real seconds")
+
+
+def startup_drive_steps(scenario: str | Path, starts: int = STARTUP_STARTS) -> list[int]:
+    """Steps rps 2.x's start-up takes to drive the robots from their chargers to the
+    scenario's initial poses, in ``starts`` simulated starts: the shim's 2.x ``Robotarium``
+    (rps's algorithm and draws, :mod:`robotarium_shim.rps.initialization`) with ``random``
+    and ``np.random`` seeded 0, 1, ... (their states are restored afterwards)."""
+    import contextlib
+    import io
+    import random
+
+    import numpy as np
+
+    from robotarium_shim.rps.robotarium import Robotarium
+
+    loaded, _ = load_scenario_with_source(scenario)
+    poses = np.array([r.initial_pose for r in loaded.robots], dtype=np.float64).T
+    states = random.getstate(), np.random.get_state()  # noqa: NPY002 - rps's global stream
+    steps = []
+    try:
+        for seed in range(starts):
+            random.seed(seed)
+            np.random.seed(seed)  # noqa: NPY002
+            with contextlib.redirect_stdout(io.StringIO()):
+                r = Robotarium(number_of_robots=loaded.n_robots, show_figure=False,
+                               sim_in_real_time=False, initial_conditions=poses,
+                               generation="2.x", backend="sim")  # fmt: skip
+            steps.append(r.iterations)
+    finally:
+        random.setstate(states[0])
+        np.random.set_state(states[1])  # noqa: NPY002
+    return steps
+
+
+def experiment_form(scenario: str | Path, verdict: list[str] | None) -> list[str]:
+    """What the Robotarium's experiment form asks, as lines to print: the robot count, the
+    estimated duration and the main file.  ``verdict`` is rps's verdict lines of the
+    checking run (None without one): its "approximately N real seconds" is the
+    experiment's duration; a classic check has no start-up drive, so rps 2.x's
+    (:func:`startup_drive_steps`, the longest start) is added."""
+    loaded, _ = load_scenario_with_source(scenario)
+    dt = loaded.platform.time_step
+    steps_s = loaded.run.steps * dt
+    lines = [f"  number of robots: {loaded.n_robots}"]
+    found = [m for v in (verdict or []) for m in [_APPROXIMATELY.search(v)] if m]
+    if verdict is None or not found:
+        lines.append(
+            f"  estimated duration: at least {steps_s:.0f} s ({loaded.run.steps} steps x {dt} s; "
+            "not checked, so rps 2.x's drive to the initial poses is not included)"
+        )
+    else:
+        checked = float(found[0].group(1))
+        if any("took approximately" in v for v in verdict):  # a 2.x check: drive included
+            lines.append(f"  estimated duration: {checked:.0f} s (the checking run, rps 2.x, "
+                         "its drive to the initial poses included)")  # fmt: skip
+        else:
+            drive = startup_drive_steps(scenario)
+            total = checked + max(drive) * dt
+            lines.append(
+                f"  estimated duration: {total:.0f} s ({checked:.0f} s for {loaded.run.steps} "
+                f"steps by the checking run, plus {max(drive) * dt:.0f} s for rps 2.x's drive "
+                f"from the chargers to the initial poses: {min(drive)}-{max(drive)} steps in "
+                f"{len(drive)} simulated starts, the longest counted)"
+            )
+    lines.append("  main file: main.py")
+    return lines
