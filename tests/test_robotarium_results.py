@@ -198,6 +198,8 @@ def synthetic_log(k: int, rng: np.random.Generator, n: int = 5, m: int = 2) -> R
               "covariances": (m, 4, 4), "centroids": (n, 2), "u_nominal": (n, 2),
               "u_safe": (n, 2), "commands": (n, 2)}  # fmt: skip
     arrays = {name: rng.standard_normal((k, *shape)) for name, shape in shapes.items()}
+    a = arrays["covariances"]
+    arrays["covariances"] = np.einsum("kmij,kmlj->kmil", a, a) + np.eye(4)  # positive definite
     for name, shape in (("measured", (m, n)), ("zone_active", (n,)), ("arena_active", (n,)),
                         ("pair_active", (n,))):  # fmt: skip
         arrays[name] = rng.random((k, *shape)) < 0.3
@@ -286,6 +288,19 @@ def test_a_kill_during_a_save_leaves_the_previous_steps(tmp_path):
     returned = read_returned(tmp_path)
     assert len(returned.log) == 100 and not returned.completed
     assert returned.meta["state"] == "running"
+
+
+def test_a_steps_file_left_out_of_the_download_is_named(tmp_path, capsys):
+    recorder = recorder_in(tmp_path)
+    recorder.start()
+    recorder.log = synthetic_log(1500, np.random.default_rng(2))
+    recorder.meta["steps_requested"] = 1500
+    recorder.finish()
+    (tmp_path / "log.txt").write_text(capsys.readouterr().out)
+    assert len(read_returned(tmp_path).log) == 1500 and read_returned(tmp_path).completed
+    (tmp_path / steps_file(1)).unlink()
+    with pytest.raises(ReturnedDataError, match=r"hetcov_steps_001.npy: missing: .* saved 1500"):
+        read_returned(tmp_path)
 
 
 def test_steps_files_out_of_sequence_are_refused(short_return, tmp_path):

@@ -350,6 +350,12 @@ def read_returned(folder: str | os.PathLike[str]) -> ReturnedRun:
                 f"{meta[meta_key]}: the files are from two different {what}s"
             )
     records = _read_steps(root, meta)
+    saved = meta.get("steps_recorded")
+    if saved is not None and records.size < saved:
+        raise ReturnedDataError(
+            f"{root / steps_file(records.size // SEGMENT_STEPS)}: missing: {META_FILE} says the "
+            f"run saved {saved} steps, the steps files hold {records.size}"
+        )
     log = RunLog.from_arrays(records)
     return ReturnedRun(root, meta, log, log_text, start)
 

@@ -108,14 +108,17 @@ def write_comparison_figure(
     dev_ax.axhline(1.0, color="k", lw=0.6, ls=":", label="1 mm")
     dev_ax.set_xlabel("time step k")
     dev_ax.set_ylabel("|p_real - p_sim| (mm)")
-    worst = comparison["deviation_m"]["max"]
-    same = " (bit for bit)" if worst == 0 else ""
+    d = comparison["deviation_m"]
+    where = (
+        "bit for bit at every step"
+        if d["max"] == 0
+        else f"robot {d['robot_of_max']}, step {d['step_of_max']}"
+    )
     dev_ax.set_title(
-        f"Position deviation per robot: max {worst * 1e3:.3g} mm{same} "
-        f"(robot {comparison['deviation_m']['robot_of_max']}, step "
-        f"{comparison['deviation_m']['step_of_max']}); start offset "
-        f"{comparison['start_offset_m'] * 1e3:.3g} mm", fontsize=9,
-    )  # fmt: skip
+        f"Position deviation per robot: max {d['max'] * 1e3:.3g} mm ({where}); start offset "
+        f"{comparison['start_offset_m'] * 1e3:.3g} mm",
+        fontsize=9,
+    )
     dev_ax.legend(fontsize=7, ncol=6, loc="upper left")
     dev_ax.grid(True, alpha=0.3)
     _draw_paths(path_ax, scenario, real, sim, k, colors)
@@ -189,29 +192,26 @@ def _table(ax, c: dict) -> None:
     r, s = c["real"], c["sim"]
 
     def pair(p):
-        return (
-            "-"
-            if p is None
-            else f"{p['distance']:.3f} m, {p['robots'][0]}-{p['robots'][1]} @ {p['step']}"
-        )
+        if p is None:
+            return "-"
+        return f"{p['distance']:.3f} m ({p['robots'][0]}-{p['robots'][1]}, k {p['step']})"
 
     rows = [
-        ("barrier-active steps", r["barrier_steps"], s["barrier_steps"]),
-        ("filter changed steps", r["changed_steps"], s["changed_steps"]),
+        ("barrier steps", r["barrier_steps"], s["barrier_steps"]),
+        ("filter changed", r["changed_steps"], s["changed_steps"]),
         ("closest pair", pair(r["closest_pair"]), pair(s["closest_pair"])),
         ("collisions", r["collisions"], s["collisions"]),
-        ("boundary violations", r["boundary_violations"], s["boundary_violations"]),
-        ("actuator limits", r["actuator_limit_violations"], s["actuator_limit_violations"]),
+        ("boundary", r["boundary_violations"], s["boundary_violations"]),
+        ("actuator", r["actuator_limit_violations"], s["actuator_limit_violations"]),
         ("relaxed / braked", f"{r['safety_filter']['relaxed']} / {r['safety_filter']['braked']}",
          f"{s['safety_filter']['relaxed']} / {s['safety_filter']['braked']}"),
         ("final cost", f"{c['cost']['real_final']:.4g}", f"{c['cost']['sim_final']:.4g}"),
-        ("max cost difference", f"{100 * c['cost']['max_relative_difference']:.3g} %", ""),
+        ("max cost diff.", f"{100 * c['cost']['max_relative_difference']:.3g} %", ""),
     ]  # fmt: skip
     ax.set_axis_off()
     table = ax.table(cellText=[[a, str(b), str(d)] for a, b, d in rows],
                      colLabels=["", "returned", "simulated"], loc="center", cellLoc="left",
-                     colWidths=[0.32, 0.34, 0.34])  # fmt: skip
+                     colWidths=[0.3, 0.35, 0.35], bbox=(-0.05, 0.1, 1.1, 0.8))  # fmt: skip
     table.auto_set_font_size(False)
-    table.set_fontsize(7.5)
-    table.scale(1.0, 1.4)
+    table.set_fontsize(7)
     ax.set_title("The rest", fontsize=9)
