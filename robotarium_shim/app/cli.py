@@ -473,12 +473,15 @@ def _robotarium_results(args: argparse.Namespace) -> int:
     m, c = report.metrics, report.comparison
     print(json.dumps({key: m[key] for key in ("steps", "requested_steps", "completed", "seed",
                                               "collisions", "final_rmse", "nees")}, indent=1))  # fmt: skip
-    print(f"returned against simulated (rps {c['generation']}, {c['steps']} steps): position "
-          f"deviation max {c['deviation_m']['max'] * 1e3:.3g} mm (robot "
-          f"{c['deviation_m']['robot_of_max']}, step {c['deviation_m']['step_of_max']}), start "
-          f"offset {c['start_offset_m'] * 1e3:.3g} mm")  # fmt: skip
-    print(f"wrote into {args.out}: {', '.join(f.name for f in report.files)}, "
-          f"{args.out / 'sim'}/")  # fmt: skip
+    if c:
+        d = c["deviation_m"]
+        where = ("bit for bit at every step" if d["max"] == 0
+                 else f"robot {d['robot_of_max']}, step {d['step_of_max']}")  # fmt: skip
+        print(f"returned against simulated (rps {c['generation']}, {c['steps']} steps): position "
+              f"deviation max {d['max'] * 1e3:.3g} mm ({where}), start offset "
+              f"{c['start_offset_m'] * 1e3:.3g} mm")  # fmt: skip
+    sim = f", {args.out / 'sim'}/" if c else ""
+    print(f"wrote into {args.out}: {', '.join(f.name for f in report.files)}{sim}")
     for name, why in report.write_errors.items():
         print(f"hetcov: could not write {args.out / name}: {why}", file=sys.stderr)
     if not m["completed"]:

@@ -77,16 +77,21 @@ class ReplayBackend(Backend):
         self._k += 1
 
 
-def robotarium_for(generation: str, **kwargs):
+def robotarium_for(generation: str, scenario: Scenario, **kwargs):
     """The shim's ``Robotarium`` of ``generation``: placed on its initial conditions (2.x:
-    no start-up drive), not paced, no figure unless asked."""
+    no start-up drive), in the scenario's arena, not paced, no figure unless asked."""
     from robotarium_shim.rps.robotarium import Robotarium
 
-    extra = {"skip_initialization": True} if generation == "2.x" else {}
+    extra: dict = {"skip_initialization": True} if generation == "2.x" else {}
+    bounds = scenario.arena.bounds
+    if bounds != SPECS[generation].bounds:
+        extra["arena"] = bounds
     return Robotarium(generation=generation, **extra, **kwargs)
 
 
-def replayed_errors(generation: str, log: RunLog, final_poses: Array | None) -> tuple[dict, str]:
+def replayed_errors(
+    generation: str, scenario: Scenario, log: RunLog, final_poses: Array | None
+) -> tuple[dict, str]:
     """The Robotarium's error counts and end-of-run report for the recorded steps of ``log``
     (the shim's checks of ``generation`` on the recorded poses and commands)."""
     poses = np.asarray(log.poses)
@@ -95,7 +100,7 @@ def replayed_errors(generation: str, log: RunLog, final_poses: Array | None) -> 
     spec = SPECS[generation]
     backend = ReplayBackend(poses, spec.time_step)
     n = poses.shape[1]
-    r = robotarium_for(generation, number_of_robots=n, show_figure=False,
+    r = robotarium_for(generation, scenario, number_of_robots=n, show_figure=False,
                        sim_in_real_time=False, initial_conditions=poses[0].T,
                        backend=backend)  # fmt: skip
     for commands in log.commands:
@@ -146,7 +151,7 @@ def returned_metrics(returned: ReturnedRun, scenario: Scenario) -> dict:
     meta, log = returned.meta, returned.log
     final_poses = meta.get("final_poses")
     final_points = meta.get("final_points")
-    errors, _ = replayed_errors(meta["rps_generation"], log, final_poses)
+    errors, _ = replayed_errors(meta["rps_generation"], scenario, log, final_poses)
     metrics = compute_metrics(scenario, log, errors, int(meta["seed"]), final_points)
     metrics["completed"] = returned.completed
     metrics["requested_steps"] = meta["steps_requested"]
@@ -201,13 +206,36 @@ def simulated_twin(returned: ReturnedRun, scenario: Scenario, out: Path, progres
     generation = returned.meta["rps_generation"]
 
     def factory(**kwargs):
-        return robotarium_for(generation, backend="sim", **kwargs)
+        return robotarium_for(generation, scenario, backend="sim", **kwargs)
 
     return run_experiment(
         dataclasses.replace(scenario, robots=robots), out, steps=len(returned.log),
         seed=int(returned.meta["seed"]), figures=False, progress=progress,
         robotarium_factory=factory, qp_solver="cvxopt",
     )  # fmt: skip
+
+
+def _write_comparison(
+    out: Path, scenario: Scenario, real: RunLog, sim: RunLog, comparison: dict,
+    failed: dict[str, str],
+) -> list[Path]:  # fmt: skip
+    """``sim_vs_real.json`` and ``.png``; what failed goes into ``failed``."""
+    from robotarium_shim.app.experiment import write_atomically
+    from robotarium_shim.app.sim_vs_real import write_comparison_figure
+
+    json_path, png = (out / name for name in COMPARISON_FILES)
+    written = []
+    try:
+        write_atomically(json_path, json.dumps(comparison, indent=1) + "\n")
+        written.append(json_path)
+    except OSError as exc:
+        failed[json_path.name] = str(exc)
+    try:
+        write_comparison_figure(png, scenario, real.arrays(), sim.arrays(), comparison)
+        written.append(png)
+    except OSError as exc:
+        failed[png.name] = str(exc)
+    return written
 
 
 def robotarium_results(
@@ -227,7 +255,7 @@ def robotarium_results(
     """
     from robotarium_shim.app.experiment import prepare_output, save_figures, save_run
     from robotarium_shim.app.scenario_io import write_scenario
-    from robotarium_shim.app.sim_vs_real import compare_runs, write_comparison_figure
+    from robotarium_shim.app.sim_vs_real import compare_runs
 
     returned = read_returned(folder)
     if scenario is not None:
@@ -247,25 +275,20 @@ def robotarium_results(
     fig_written, fig_failed = save_figures(out, run_scenario, log)
     written += fig_written
     failed |= fig_failed
-    sim = simulated_twin(returned, run_scenario, out / SIM_FOLDER, progress)
-    comparison = compare_runs(
-        log, metrics, sim.log, sim.metrics, generation=returned.meta["rps_generation"],
-        scenario_poses=np.array([r.initial_pose for r in run_scenario.robots]),
-    )  # fmt: skip
-    json_path = out / COMPARISON_FILES[0]
-    from robotarium_shim.app.experiment import write_atomically
-
+    comparison: dict = {}
     try:
-        write_atomically(json_path, json.dumps(comparison, indent=1) + "\n")
-        written.append(json_path)
-    except OSError as exc:
-        failed[json_path.name] = str(exc)
-    png = out / COMPARISON_FILES[1]
-    try:
-        write_comparison_figure(png, run_scenario, log.arrays(), sim.log.arrays(), comparison)
-        written.append(png)
-    except OSError as exc:
-        failed[png.name] = str(exc)
+        sim = simulated_twin(returned, run_scenario, out / SIM_FOLDER, progress)
+    except Exception as exc:  # noqa: BLE001 - the returned run's outputs stay written
+        failed[SIM_FOLDER] = f"the simulated run could not start: {type(exc).__name__}: {exc}"
+        sim = None
+    if sim is not None and not len(sim.log):
+        failed[SIM_FOLDER] = f"the simulated run logged no step: {sim.metrics.get('error')}"
+    elif sim is not None:
+        comparison = compare_runs(
+            log, metrics, sim.log, sim.metrics, generation=returned.meta["rps_generation"],
+            scenario_poses=np.array([r.initial_pose for r in run_scenario.robots]),
+        )  # fmt: skip
+        written += _write_comparison(out, run_scenario, log, sim.log, comparison, failed)
     if video:
         from robotarium_shim.app.video import VIDEO_FILE, write_video
 
