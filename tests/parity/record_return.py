@@ -60,6 +60,8 @@ def run_submission(
     """Run the submission's ``main.py`` in ``workdir`` (its files copied there alone), its
     stdout written to ``workdir/log.txt``; with ``kill_after_step``, SIGKILL it as soon as
     it prints the progress line of that step.  Returns the exit status."""
+    if os.sep in python:  # relative to here, not to the working folder (no symlinks resolved)
+        python = os.path.abspath(python)
     workdir.mkdir(parents=True, exist_ok=True)
     for f in submission.iterdir():
         if f.is_file():
