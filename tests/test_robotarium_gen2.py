@@ -25,11 +25,28 @@ from robotarium_shim.rps import defaults  # noqa: E402
 from robotarium_shim.rps.robotarium import Robotarium  # noqa: E402
 from robotarium_shim.rps.utilities import misc  # noqa: E402
 
-R, L, WMAX, DT = 0.016, 0.11, 12.5, 0.033
+R, L, DT = 0.016, 0.11, 0.033
+WMAX = 0.2 / R  # rps 2.x: MAX_WHEEL_VELOCITY = MAX_LINEAR_VELOCITY / WHEEL_RADIUS
+
+
+def uni_to_diff(v):
+    """rps 2.x ``ARobotarium._uni_to_diff``, in its rounding order: ``(1 / 2r) (2 v -+ l w)``.
+
+    The order matters: a wheel clipped to the limit comes back from ``_diff_to_uni`` as a
+    command whose wheel is the limit give or take one ulp, and that command persists in the
+    columns the next step does not set.  ``(2 v - l w) / 2r`` rounds differently and
+    miscounts the next step's actuator check (found by hypothesis: 19 against rps's 18)."""
+    return np.vstack(((1 / (2 * R)) * (2 * v[0] - L * v[1]), (1 / (2 * R)) * (2 * v[0] + L * v[1])))
+
+
+def diff_to_uni(wheels):
+    """rps 2.x ``ARobotarium._diff_to_uni``: ``(r / 2) (wl + wr)``, ``(r / l) (wr - wl)``."""
+    return np.vstack(((R / 2) * (wheels[0] + wheels[1]), (R / L) * (wheels[1] - wheels[0])))
 
 
 class Reference2x:
-    """rps 2.x's step as its source states it (skip_initialization=True)."""
+    """rps 2.x's step as its source states it (skip_initialization=True): ``_validate`` on
+    the raw commands, ``_threshold`` (``_uni_to_diff``, clip, ``_diff_to_uni``), integrate."""
 
     def __init__(self, poses):
         self.poses = poses.copy()
@@ -48,13 +65,12 @@ class Reference2x:
             for j in range(i + 1, n):
                 if np.linalg.norm(c[:, i] - c[:, j]) <= 0.135:
                     self.errors["collision"] += 1
-        wheels = np.vstack(((2 * self.v[0] - L * self.v[1]), (2 * self.v[0] + L * self.v[1]))) / (
-            2 * R
-        )
+        wheels = uni_to_diff(self.v)
         if np.any(np.abs(wheels) > WMAX):
             self.errors["actuator"] += 1
-        wheels = np.clip(wheels, -WMAX, WMAX)
-        self.v = np.vstack((R / 2 * (wheels[0] + wheels[1]), R / L * (wheels[1] - wheels[0])))
+        over = np.abs(wheels) > WMAX
+        wheels[over] = WMAX * np.sign(wheels[over])
+        self.v = diff_to_uni(wheels)
         p[0] += DT * self.v[0] * np.cos(p[2])
         p[1] += DT * self.v[0] * np.sin(p[2])
         p[2] = np.arctan2(np.sin(p[2] + DT * self.v[1]), np.cos(p[2] + DT * self.v[1]))
@@ -100,6 +116,29 @@ def test_step_follows_the_2x_rules(run):
     assert ours.errors == ref.errors
     # saturated commands persist in the columns a step did not set, as in rps 2.x
     np.testing.assert_allclose(ours.velocities, ref.v, atol=1e-12)
+
+
+def test_a_clipped_command_that_persists_is_counted_as_rps_counts_it():
+    """Commands clipped to the wheel limit persist into steps that do not set them; whether
+    rps 2.x counts them again depends on the last ulp of its own rounding.  Many clipped
+    commands, each followed by a step that leaves it in place, against the reference."""
+    rng = np.random.default_rng(21)
+    n = 6
+    poses = np.vstack((np.linspace(-1.2, 1.2, n), np.zeros(n), rng.uniform(-np.pi, np.pi, n)))
+    ours, ref = gen2(n, poses.copy()), Reference2x(poses)
+    persisted_counts = 0
+    for _ in range(400):
+        v = np.vstack((rng.uniform(-0.4, 0.4, n), rng.uniform(-8, 8, n)))
+        for ids in (np.arange(n), np.array([], dtype=int)):  # set all, then leave them
+            ours.get_poses()
+            ours.set_velocities(ids, v[:, ids])
+            ref.set(ids, v[:, ids])
+            before = ref.errors["actuator"]
+            ours.step()
+            ref.step()
+            persisted_counts += ids.size == 0 and ref.errors["actuator"] > before
+            assert ours.errors == ref.errors
+    assert persisted_counts > 0  # the case exists: a clipped command counted again
 
 
 def report(r):
