@@ -282,7 +282,12 @@ def wheel_rows(x, l, base):
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 5), obstacles=st.booleans())
 def test_2x_unicycle_certificates_solve_the_2x_qp_with_wheel_rows(seed, n, obstacles):
     rng = np.random.default_rng(seed)
-    pts = spaced_points(rng, n + 2, 0.3)
+    # Start inside the safe set of both certificates, where the exact QP is what the shim
+    # solves: the points 0.05 m ahead of the axles (and the obstacles) at least the larger
+    # safety distance, 0.15 + 2 * 0.05, apart.  Centres 0.3 m apart let two points start
+    # 0.22 m apart (hypothesis found it), inside the barrier, where the shim deliberately
+    # asks for a recovering velocity instead (tests/test_safety_filter.py covers that).
+    pts = spaced_points(rng, n + 2, 0.25 + 2 * 0.05 + 1e-3)
     x = np.vstack((pts[:, :n], rng.uniform(-np.pi, np.pi, n)))
     obs = pts[:, n:] if obstacles else None
     dxu = np.vstack((rng.uniform(0, 0.2, n), rng.uniform(-3, 3, n)))
