@@ -5,7 +5,9 @@ disconnected / nearly empty cells, near-singular covariances, (nearly) equal wei
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy import integrate
 
+from controllers import coverage as coverage_module
 from controllers.coverage import coverage_state
 from controllers.density import GaussianMixture
 from tests.coverage_helpers import rotated
@@ -262,14 +265,10 @@ def configurations(draw):
     return p, w, GaussianMixture(means, np.array(covs))
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(configurations())
-def test_dc_dp_matches_central_differences(config):
-    p, w, mix = config
+def central_differences(p, w, mix, h):
+    """Central differences of the exact centroids: column ``2k + c`` is d c / d p[k, c]."""
     n = p.shape[0]
-    J = coverage_state(p, w, D, mix).dc_dp
-    h = 1e-6
-    fd = np.empty_like(J)
+    fd = np.empty((2 * n, 2 * n))
     for k in range(n):
         for c in range(2):
             e = np.zeros_like(p)
@@ -277,13 +276,64 @@ def test_dc_dp_matches_central_differences(config):
             up = coverage_state(p + e, w, D, mix, jacobian=False).centroids
             dn = coverage_state(p - e, w, D, mix, jacobian=False).centroids
             fd[:, 2 * k + c] = ((up - dn) / (2 * h)).ravel()
+    return fd
+
+
+def assert_dc_dp_matches_central_differences(p, w, mix):
+    """The exact dc/dp against central differences (h = 1e-6) of the exact centroids.
+
+    The differences carry the centroids' own rounding noise divided by 2h, and that noise
+    is not uniform: a cell's mass is a sum of contour terms of the order of the mixture's
+    mass, so a cell holding 1e-10 of it has a centroid good to only ~1e-6 m, and its row of
+    differences is noise (hypothesis found rows off by 3.6 at h = 1e-6 that agree to 2% at
+    1e-4 and keep worsening as h shrinks, while every well-massed row agreed to 1e-6).
+    The noise is measured, not guessed: central differences at 1e-12, where the true change
+    is below 1e-12 m, are the noise alone; each row's tolerance adds that noise scaled to h.
+    """
+    J = coverage_state(p, w, D, mix).dc_dp
     assert np.isfinite(J).all()
-    # Relative to the Jacobian's size, with a floor at the differences' own rounding
-    # noise: centroids carry ~1e-16 of the arena's size (3 m), and dividing by 2h = 2e-6
-    # turns that into ~1e-10.  The floor only matters when every cell's density sits far
-    # from its boundary and |dc/dp| is itself ~1e-9 (a case hypothesis has found).
-    fd_noise = 1e-9
-    assert np.abs(J - fd).max() <= 1e-5 * np.abs(J).max() + fd_noise
+    h, tiny = 1e-6, 1e-12
+    fd = central_differences(p, w, mix, h)
+    noise = np.abs(central_differences(p, w, mix, tiny) * (2 * tiny)).max(axis=1)  # metres
+    # Relative to the Jacobian's size, plus each row's rounding noise seen through 2h
+    # (three times the measured spread), plus a floor for |dc/dp| ~ 1e-9 (every cell's
+    # density far from its boundary; a case hypothesis has found).
+    tolerance = 1e-5 * np.abs(J).max() + 3 * noise[:, None] / (2 * h) + 1e-9
+    assert np.all(np.abs(J - fd) <= tolerance), np.abs(J - fd).max()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(configurations())
+def test_dc_dp_matches_central_differences(config):
+    assert_dc_dp_matches_central_differences(*config)
+
+
+def _jacobian_off_by_a_thousandth(*args, **kwargs):
+    out = coverage_module.coverage_state(*args, **kwargs)  # the real one, not this module's
+    return out if out.dc_dp is None else dataclasses.replace(out, dc_dp=out.dc_dp * 1.001)
+
+
+def test_dc_dp_of_cells_with_almost_no_mass_matches_within_their_rounding_noise():
+    """Two configurations hypothesis found (cells holding 3e-10 and 1e-13 of the mass, whose
+    rows of differences are noise at h = 1e-6); and the same check rejects a Jacobian off
+    by 0.1% in its well-massed rows."""
+    for n, seed, g in ((4, 1877609093, 1), (6, 213483750, 2)):
+        rng = np.random.default_rng(seed)
+        p = np.column_stack((rng.uniform(XMIN, XMAX, n), rng.uniform(YMIN, YMAX, n)))
+        w = 10 * rng.uniform(0.3, 0.9, n)
+        means = np.column_stack((rng.uniform(-1.3, 1.3, g), rng.uniform(-0.8, 0.8, g)))
+        covs = [
+            rotated(*np.exp(rng.uniform(np.log(0.08), np.log(0.5), 2)), rng.uniform(0, np.pi))
+            for _ in range(g)
+        ]
+        mix = GaussianMixture(means, np.array(covs))
+        masses = coverage_state(p, w, D, mix).masses
+        assert masses.min() < 1e-9 * masses.sum()  # the case: a cell with almost no mass
+        assert_dc_dp_matches_central_differences(p, w, mix)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(sys.modules[__name__], "coverage_state", _jacobian_off_by_a_thousandth)
+            with pytest.raises(AssertionError):
+                assert_dc_dp_matches_central_differences(p, w, mix)
 
 
 def test_dc_dp_blocks_vanish_for_non_neighbours():
