@@ -120,9 +120,12 @@ class PiqpPattern:
     effect), which PIQP would otherwise zero itself and warn about on stdout.
     """
 
-    #: PIQP's tolerances: an interior-point method reaches them in a few more iterations.
-    EPS_ABS = 1e-9
-    EPS_REL = 1e-10
+    #: PIQP's tolerances.  At 1e-9 / 1e-10 its solution of dense 50-130 robot teams lay up to
+    #: 1e-5 m/s from the exact optimum (Clarabel at 1e-12); at 1e-11 / 1e-12 it lies within
+    #: 4e-9, for no measurable time (an interior-point method's last iterations converge
+    #: quadratically): 7.8 ms median a solve either way, over 12 such teams.
+    EPS_ABS = 1e-11
+    EPS_REL = 1e-12
 
     def __init__(self, rows, cols, n_var: int, P_diag: Array, eps: float) -> None:
         import piqp  # imported here so that the other back ends never need PIQP
