@@ -224,7 +224,7 @@ def test_piqp_back_end_gives_the_optimum_of_a_dense_team(seed, n):
     best = all_pairs_optimum(flt, pts, u_nom, poses)
     assert abs(cost - best) <= 1e-7 * best + 1e-10
     tight = make_filter(n, D, ClassK(100.0), solver="osqp", eps=1e-9).filter(pts, u_nom, poses)
-    np.testing.assert_allclose(a.u, tight.u, atol=1e-5)
+    np.testing.assert_allclose(a.u, tight.u, atol=1e-6)
 
 
 def test_auto_solver_is_osqp_for_small_teams_and_piqp_for_large_ones():
