@@ -240,6 +240,26 @@ def test_a_sweep_writes_its_rows_and_a_rerun_runs_nothing(tmp_path, capsys, clus
     table_text = capsys.readouterr().out
     assert "lloyd" in table_text and "final_rmse.mean" in table_text
     assert "each variant minus paper, seed by seed:" in table_text
+    read_runs_as_the_readme_says(out)
+
+
+def read_runs_as_the_readme_says(out: Path) -> None:
+    """The README's snippet for runs.parquet, run on ``out`` in a Python where pandas cannot
+    be imported (the sweep extra alone)."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    snippet = readme.split("Reading `runs.parquet`", 1)[1].split("```python\n", 1)[1]
+    snippet = snippet.split("```", 1)[0].replace(
+        '"S/runs.parquet"', repr(str(out / "runs.parquet"))
+    )
+    guard = (  # the sweep extra has no pandas: importing it fails as it does when absent
+        "import sys\nclass NoPandas:\n    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] == 'pandas':\n"
+        "            raise ModuleNotFoundError(\"No module named 'pandas'\")\n"
+        "sys.meta_path.insert(0, NoPandas())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", guard + snippet], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("4 runs;")
 
 
 def close_robots_scenario(folder: Path) -> Path:

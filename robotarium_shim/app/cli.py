@@ -4,30 +4,63 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import json
 import os
 import sys
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from controllers.config import ScenarioError
 from robotarium_shim.backends.base import BackendError
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+class HetcovParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose (sub)command reports an unknown option itself: with its
+    own usage line and the closest option it knows ("did you mean --seed?"), instead of the
+    top-level usage that argparse shows for a subcommand's stray argument."""
+
+    def parse_known_args(self, args=None, namespace=None):  # noqa: D102 - argparse's
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(unrecognized_message(extras, self._option_string_actions))
+        return namespace, extras
 
 
-def _positive_int(text: str) -> int:
-    value = _non_negative_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def unrecognized_message(extras: list[str], known: Iterable[str]) -> str:
+    """``unrecognized arguments: ...``, with the nearest known option for each unknown one."""
+    options = [o for o in known if o.startswith("--")]
+    hints = {}
+    for arg in extras:
+        name = arg.split("=", 1)[0]
+        if name.startswith("-") and (close := difflib.get_close_matches(name, options, n=1)):
+            hints[name] = close[0]
+    message = f"unrecognized arguments: {' '.join(extras)}"
+    if len(hints) == 1:
+        return f"{message} (did you mean {next(iter(hints.values()))}?)"
+    if hints:
+        return f"{message} ({'; '.join(f'{a}: did you mean {b}?' for a, b in hints.items())})"
+    return message
+
+
+def _int_at_least(minimum: int, what: str) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``; one message for every bad value."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        return value
+
+    parse.__name__ = what.replace(" ", "_")  # argparse names the type in some messages
+    return parse
+
+
+_non_negative_int = _int_at_least(0, "a non-negative integer (0, 1, 2, ...)")
+_positive_int = _int_at_least(1, "a positive integer (1, 2, 3, ...)")
 
 
 def _positive_seconds(text: str) -> float:
@@ -59,9 +92,33 @@ def solver_output_to_stderr():
         os.close(saved)
 
 
+def interactive_backend() -> str | None:
+    """The matplotlib backend a window would use, or ``None`` when only a non-interactive
+    one is available (no display: matplotlib falls back to Agg, or ``MPLBACKEND`` names a
+    file backend)."""
+    import matplotlib
+    import matplotlib.pyplot  # noqa: F401 - resolves the "auto" backend
+
+    backend = matplotlib.get_backend().lower()
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+
+        file_backends = set(backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE))
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        file_backends = {b.lower() for b in rcsetup.non_interactive_bk}
+    return None if backend in file_backends else backend
+
+
 def _run(args: argparse.Namespace) -> int:
     import matplotlib
 
+    if args.show and interactive_backend() is None:
+        print(f"hetcov: warning: --show needs a display, and matplotlib has none here (backend "
+              f"{matplotlib.get_backend()!r}; DISPLAY={os.environ.get('DISPLAY', '')!r}): running "
+              f"headless, the figures are written as usual", file=sys.stderr)  # fmt: skip
+        args.show = False
     if not args.show:
         matplotlib.use("Agg")
     from controllers.config import team_fit_warnings, with_variant
@@ -159,13 +216,17 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from robotarium_shim.app.export import ExportError, export_robotarium
+    from robotarium_shim.app.export import ExportError, export_robotarium, robotarium_misfits
+    from robotarium_shim.app.scenario_io import load_scenario
 
     try:
-        files = export_robotarium(args.scenario, args.out)
+        files = export_robotarium(args.scenario, args.out, allow_misfit=args.no_check)
     except (FileExistsError, ExportError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
         return 2
+    for misfit in robotarium_misfits(load_scenario(args.scenario)):  # only with --no-check
+        print(f"hetcov: warning: {misfit}: the Robotarium will not run this submission",
+              file=sys.stderr)  # fmt: skip
     size = sum(f.stat().st_size for f in files)
     print(f"wrote a Robotarium submission of {len(files)} files ({size / 1000:.1f} kB) "
           f"into {args.out}:")  # fmt: skip
@@ -387,6 +448,39 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
     check.add_argument("folder", type=Path, metavar="DIR", help="the submission folder")
     _add_check_options(check, main=True)
     check.set_defaults(func=_robotarium_check)
+    examples = rsub.add_parser(
+        "examples",
+        help="copy ready-to-run Robotarium scripts (both rps generations) into a folder",
+        description="Write hetcov's example Robotarium scripts into DIR: "
+        + "; ".join(f"{name} ({why})" for name, why in EXAMPLES.items())
+        + ". Run one with `hetcov robotarium run DIR/NAME`, or upload it to the Robotarium.",
+    )
+    examples.add_argument("--out", type=Path, required=True, metavar="DIR",
+                          help="an empty or new folder")  # fmt: skip
+    examples.set_defaults(func=_robotarium_examples)
+
+
+#: The scripts of ``hetcov robotarium examples`` (robotarium_shim/app/rps_examples/).
+EXAMPLES = {
+    "consensus_classic.py": "classic rps: consensus on a ring with barrier certificates",
+    "poses_on_a_circle_2x.py": "rps 2.x: the start-up drive, then poses on a circle",
+}
+
+
+def _robotarium_examples(args: argparse.Namespace) -> int:
+    from importlib import resources
+
+    out: Path = args.out
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        print(f"hetcov: --out {out}: exists and is not an empty folder", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    folder = resources.files("robotarium_shim.app") / "rps_examples"
+    for name, why in EXAMPLES.items():
+        (out / name).write_text((folder / name).read_text(encoding="utf-8"), encoding="utf-8")
+        print(f"wrote {out / name}: {why}")
+    print(f"run one with: hetcov robotarium run {out / next(iter(EXAMPLES))}")
+    return 0
 
 
 def _add_check_options(parser: argparse.ArgumentParser, *, main: bool) -> None:
@@ -435,6 +529,14 @@ def _robotarium_check(args: argparse.Namespace) -> int:
     return _check(args.folder, args)
 
 
+def scenario_help(default: str) -> str:
+    """``--scenario``'s help: the built-in names, or any TOML file."""
+    from robotarium_shim.app.scenario_io import builtin_scenarios
+
+    return (f"a built-in scenario ({', '.join(builtin_scenarios())}) or a scenario TOML "
+            f"file (default: {default})")  # fmt: skip
+
+
 def variants_help() -> str:
     """One line per controller variant: its name and the equation it drops."""
     from controllers.variants import VARIANTS
@@ -456,7 +558,7 @@ def _add_variant_option(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = HetcovParser(
         prog="hetcov",
         description="Heterogeneous multi-robot multi-target tracking by coverage control.",
     )
@@ -464,9 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run", help="run a scenario in the local simulator and write metrics and figures"
     )
-    run.add_argument(
-        "--scenario", default="paper", help="built-in scenario name or a TOML file (default: paper)"
-    )
+    run.add_argument("--scenario", default="paper", help=scenario_help("paper"))
     run.add_argument(
         "--steps", type=_positive_int, default=None, help="control steps (default: the scenario's)"
     )
@@ -518,9 +618,7 @@ def build_parser() -> argparse.ArgumentParser:
     robotarium = export_sub.add_parser(
         "robotarium", help="the paper's controller as a Robotarium submission"
     )
-    robotarium.add_argument(
-        "--scenario", default="paper", help="built-in scenario name or a TOML file"
-    )
+    robotarium.add_argument("--scenario", default="paper", help=scenario_help("paper"))
     robotarium.add_argument("--out", type=Path, required=True, help="an empty or new folder")
     robotarium.add_argument(
         "--no-check", action="store_true", help="do not run `hetcov robotarium check` on it"
@@ -533,16 +631,23 @@ def build_parser() -> argparse.ArgumentParser:
     swarm = scenario_sub.add_parser(
         "swarm", help="N robots (half ground, half aerial) and M targets, arena sized to fit"
     )
-    swarm.add_argument("--robots", type=_positive_int, default=200, metavar="N")
-    swarm.add_argument("--targets", type=_positive_int, default=10, metavar="M")
-    swarm.add_argument("--layout-seed", type=_non_negative_int, default=0, metavar="S")
-    swarm.add_argument("--out", type=Path, required=True, help="the TOML file to write")
+    swarm.add_argument("--robots", type=_positive_int, default=200, metavar="N",
+                       help="team size: N robots, alternately ground (kept off the hills) and aerial "
+                       "(default: 200)")  # fmt: skip
+    swarm.add_argument("--targets", type=_positive_int, default=10, metavar="M",
+                       help="coordinated-turn targets (default: 10)")  # fmt: skip
+    swarm.add_argument("--layout-seed", type=_non_negative_int, default=0, metavar="S",
+                       help="seed of the generated layout: hills, radii, poses, targets "
+                       "(default: 0, the shipped swarm.toml)")  # fmt: skip
+    swarm.add_argument("--out", type=Path, required=True, metavar="FILE",
+                       help="the TOML file to write")  # fmt: skip
     swarm.set_defaults(func=_write_swarm)
 
     sitl = sub.add_parser(
         "sitl", help="run MAVLink vehicle emulators (ArduPilot or PX4 flavour)", add_help=False
     )
-    sitl.add_argument("sitl_args", nargs=argparse.REMAINDER)
+    sitl.add_argument("sitl_args", nargs=argparse.REMAINDER,
+                      help="the emulator's own options: hetcov sitl --help lists them")  # fmt: skip
     sitl.set_defaults(func=_sitl)
     _add_robotarium(sub)
     _add_sweep(sub)

@@ -203,6 +203,18 @@ FINAL_STEPS = 200
 INTERVENTION_TOL = 1e-6
 
 
+def metric_windows(steps: int) -> dict[str, str]:
+    """The steps each windowed metric of a ``steps``-step run is taken over, in words:
+    ``final`` (final_rmse, final_cost), ``nees`` (nees, within_2sigma) and ``shares``
+    (measuring_fraction, multi_robot_fraction)."""
+
+    def after(start: int) -> str:
+        return f"after step {start}" if steps > start else f"all {steps} steps"
+
+    final = f"last {FINAL_STEPS} steps" if steps > FINAL_STEPS else f"all {steps} steps"
+    return {"final": final, "nees": after(NEES_FROM), "shares": after(SHARE_FROM)}
+
+
 def sensing_cost(scenario: Scenario, controller: CoverageTracker, out_k, lost) -> float:
     """The cost (17) of this step with the scenario's weights f_pc(r): the controller's own
     cost, or, when it partitions with other weights (the ``homogeneous`` variant), (17)

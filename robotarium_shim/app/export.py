@@ -24,8 +24,10 @@ import re
 from importlib import resources
 from pathlib import Path
 
+from controllers.config import Scenario
 from robotarium_shim.app.scenario_io import load_scenario_with_source
-from robotarium_shim.app.submission_check import unavailable_imports
+from robotarium_shim.app.submission_check import MAX_ROBOTS, unavailable_imports
+from robotarium_shim.rps.generations import CLASSIC
 
 ROOT_MODULES = ("controllers.tracker", "vehicles.targets")
 PACKAGES = ("controllers", "vehicles")
@@ -156,14 +158,35 @@ def scenario_source(mapping: dict, name: str) -> str:
     )
 
 
-def export_robotarium(scenario: str | Path, out_dir: str | Path) -> list[Path]:
+def robotarium_misfits(scenario: Scenario) -> list[str]:
+    """Why ``scenario`` cannot run on the Robotarium as it is: more robots than the
+    Robotarium has (``MAX_ROBOTS``), or an arena beyond its testbed's."""
+    out = []
+    if scenario.n_robots > MAX_ROBOTS:
+        out.append(f"the scenario has {scenario.n_robots} robots; the Robotarium runs 1 to "
+                   f"{MAX_ROBOTS}")  # fmt: skip
+    x0, x1, y0, y1 = scenario.arena.bounds
+    X0, X1, Y0, Y1 = CLASSIC.bounds
+    if x0 < X0 or x1 > X1 or y0 < Y0 or y1 > Y1:
+        out.append(f"the scenario's arena x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] exceeds the "
+                   f"Robotarium's testbed, x in [{X0:g}, {X1:g}], y in [{Y0:g}, {Y1:g}]")  # fmt: skip
+    return out
+
+
+def export_robotarium(
+    scenario: str | Path, out_dir: str | Path, *, allow_misfit: bool = False
+) -> list[Path]:
     """Write the submission for ``scenario`` (a built-in name or a TOML path) into ``out_dir``.
 
     Returns the written files.  Raises ``ScenarioError`` for an invalid scenario,
     ``FileExistsError`` if ``out_dir`` exists and is not empty, and ``ExportError`` if
-    the sources cannot be flattened.
+    the sources cannot be flattened, or (unless ``allow_misfit``) if the scenario does not
+    fit the Robotarium (:func:`robotarium_misfits`); nothing is written then.
     """
-    _, mapping = load_scenario_with_source(scenario)
+    validated, mapping = load_scenario_with_source(scenario)
+    misfits = robotarium_misfits(validated)
+    if misfits and not allow_misfit:
+        raise ExportError(f"{scenario}: {'; '.join(misfits)} (--no-check writes it anyway)")
     modules = module_closure()
     flat = {flat_name(m) for m in modules}
     if len(flat) != len(modules) or SCENARIO_MODULE in flat:

@@ -3,6 +3,7 @@ and the live view of ``hetcov run --show``."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -201,20 +202,36 @@ def snapshot_steps(k: int, panels: int = SNAPSHOT_PANELS) -> list[int]:
     return sorted({int(round(v)) for v in np.linspace(0, k - 1, min(panels, k))})
 
 
-def write_snapshots(path: Path, scenario: Scenario, arrays: dict) -> None:
+def snapshot_figure(scenario: Scenario, arrays: dict):
     """Fig. 5: twelve panels (a)-(l) from the first step to the last, the trajectories on
-    the last."""
+    the last; the caption laid out above the panels (constrained layout gives it its own
+    row: tight_layout ignores a suptitle, which then ran into the panels' titles)."""
     picks = snapshot_steps(arrays["cost"].size)
     cols = 3
     rows = int(np.ceil(len(picks) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.3 * rows), dpi=120, squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.3 * rows), dpi=120,
+                             squeeze=False, layout="constrained")  # fmt: skip
     for n, (ax, p) in enumerate(zip(axes.ravel(), picks, strict=False)):
         draw_snapshot(ax, scenario, arrays, p, trajectories=(p == picks[-1]))
         ax.set_title(f"({chr(ord('a') + n)}) step {p + 1}", fontsize=9)
     for ax in axes.ravel()[len(picks) :]:
         ax.set_axis_off()
-    fig.suptitle(snapshot_caption(scenario), fontsize=9)
-    save(fig, path)
+    fig.suptitle(fit_caption(snapshot_caption(scenario), fig, fontsize=9), fontsize=9)
+    return fig
+
+
+def fit_caption(text: str, fig, fontsize: float) -> str:
+    """``text`` with each line wrapped to the figure's width (an average character is about
+    half a font size wide; 15% kept as margin): a 20-robot team's list of ids ran past both
+    edges of the figure as one line."""
+    width_pt = fig.get_figwidth() * 72.0
+    per_line = max(20, int(0.85 * width_pt / (0.5 * fontsize)))
+    return "\n".join("\n".join(textwrap.wrap(line, per_line)) or line for line in text.split("\n"))
+
+
+def write_snapshots(path: Path, scenario: Scenario, arrays: dict) -> None:
+    """Fig. 5 (:func:`snapshot_figure`) written to ``path``."""
+    save(snapshot_figure(scenario, arrays), path)
 
 
 def snapshot_caption(scenario: Scenario) -> str:

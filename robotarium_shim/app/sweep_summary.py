@@ -22,11 +22,12 @@ NOT_COLUMNS = ("cost", "robotarium_report", "scenario", "seed", "steps", "lost_r
 TIMING_COLUMNS = ("seconds", "worker", "step_time_ms.median", "step_time_ms.p95",
                   "step_time_ms.max")  # fmt: skip
 #: The metrics of comparison.png and of the terminal table: column, title, reference line.
+#: Titles name their window as ``{final}`` / ``{nees}``: the runs' own (metric_windows).
 HEADLINE = (
-    ("final_rmse.mean", "final RMSE (m), last 200 steps", None),
-    ("nees.mean", "position NEES after step 100 (2 = consistent)", 2.0),
-    ("within_2sigma.mean", "share within ±2σ (0.954 = consistent)", 0.954),
-    ("final_cost", "cost (17), mean of the last 200 steps", None),
+    ("final_rmse.mean", "final RMSE (m), {final}", None),
+    ("nees.mean", "position NEES, {nees} (2 = consistent)", 2.0),
+    ("within_2sigma.mean", "share within ±2σ, {nees} (0.954 = consistent)", 0.954),
+    ("final_cost", "cost (17), mean of the {final}", None),
     ("safety_filter.barrier_steps", "safety-filter interventions (steps a barrier binds)", None),
     ("min_pairwise_distance", "closest pair of points over the run (m)", None),
 )
@@ -204,8 +205,19 @@ def read_summary_csv(path: Path) -> list[dict[str, Any]]:
 
 
 def write_comparison_figure(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
+    """:func:`comparison_figure` written to ``path`` (atomically)."""
+    import matplotlib.pyplot as plt
+
+    fig = comparison_figure(rows)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def comparison_figure(rows: Sequence[Mapping[str, Any]]):
     """Box plots of the headline metrics, one box per group (variant), over its completed
-    runs; each box's run count under its label."""
+    runs; each box's run count under its label; each title names the steps it was taken
+    over (the runs' own windows, :func:`headline_windows`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -213,8 +225,10 @@ def write_comparison_figure(path: Path, rows: Sequence[Mapping[str, Any]]) -> No
 
     done = [r for r in rows if r.get("completed")]
     labels = list(dict.fromkeys(_short(group_label(r)) for r in rows))
+    windows = headline_windows(done)
     fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), layout="constrained")
     for ax, (column, title, reference) in zip(axes.flat, HEADLINE, strict=True):
+        title = title.format(**windows)
         data = [
             [float(r[column]) for r in done if _short(group_label(r)) == g and _is_number(r.get(column))]
             for g in labels
@@ -233,9 +247,21 @@ def write_comparison_figure(path: Path, rows: Sequence[Mapping[str, Any]]) -> No
         ax.set_title(title, fontsize=10)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"{len(done)} completed runs ({len(rows) - len(done)} failed)")
-    with replacing(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    return fig
+
+
+def headline_windows(rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
+    """The windows the headline metrics of ``rows`` were taken over (``metric_windows`` of
+    their steps; several, joined, when the runs differ in length)."""
+    from robotarium_shim.app.experiment import metric_windows
+
+    lengths = sorted({int(r["steps"]) for r in rows if _is_number(r.get("steps"))})
+    found = [metric_windows(k) for k in lengths] or [metric_windows(FULL_LENGTH)]
+    return {key: " or ".join(dict.fromkeys(w[key] for w in found)) for key in found[0]}
+
+
+#: The run length the titles assume when no run finished (the shipped specs' 1000 steps).
+FULL_LENGTH = 1000
 
 
 def _short(label: tuple[str, str, str]) -> str:
