@@ -38,3 +38,18 @@ def paper_export(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("export") / "submission"
     return out, export_robotarium("paper", out)
+
+
+@pytest.fixture(scope="session")
+def paper_seed0(tmp_path_factory):
+    """The paper scenario's documented run (1000 steps, seed 0, with figures), run once per
+    session: the README's figures and numbers come from it (docs/regenerate.py), and the
+    acceptance tests of seed 0 read it too.  Tests using it share an xdist group."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from robotarium_shim.app.experiment import run_experiment
+    from robotarium_shim.app.scenario_io import load_scenario
+
+    out = tmp_path_factory.mktemp("paper-seed0") / "run"
+    return run_experiment(load_scenario("paper"), out, steps=1000, seed=0, progress=False)

@@ -62,13 +62,19 @@ def run(tmp_path, name: str, seed: int, figures: bool = False) -> dict:
     return m
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_paper_team_at_work(tmp_path, seed):
-    m = run(tmp_path, "paper", seed, figures=seed == 0)
-    assert_team_at_work(m)
-    if seed == 0:
-        for name in FIGURES:
-            assert (tmp_path / f"paper-{seed}" / name).stat().st_size > 0
+@pytest.mark.xdist_group("paper-seed0")
+def test_paper_team_at_work_on_the_documented_seed(paper_seed0):
+    assert_team_at_work(paper_seed0.metrics)
+    for name in FIGURES:
+        assert (paper_seed0.out_dir / name).stat().st_size > 0
+    written = scenario_from_mapping(
+        tomllib.loads((paper_seed0.out_dir / "scenario.toml").read_text())
+    )
+    assert written.run.seed == 0 and all(t.prior_mean is not None for t in written.targets)
+
+
+def test_paper_team_at_work(tmp_path):
+    assert_team_at_work(run(tmp_path, "paper", 1))
 
 
 def test_the_written_scenario_repeats_the_run(tmp_path):
