@@ -21,6 +21,7 @@ from rps.robotarium_abc import RobotariumABC  # noqa: E402
 
 from robotarium_shim.rps import defaults  # noqa: E402
 from robotarium_shim.rps.robotarium import CallOrderError, Robotarium  # noqa: E402
+from tests.fake_clock import FakeClock  # noqa: E402
 
 
 def reset_rps_errors():
@@ -197,15 +198,16 @@ def test_generation_choice():
 def test_figure_draws_robots_and_pacing_waits(monkeypatch):
     import robotarium_shim.rps.robotarium as module
 
-    waits = []
-    monkeypatch.setattr(module.time, "sleep", waits.append)
+    clock = FakeClock()
+    monkeypatch.setattr(module, "time", clock)
     r = Robotarium(number_of_robots=3, show_figure=True, sim_in_real_time=True)
     assert r.axes is not None and r.figure is not None
     assert len(r.axes.patches) == 1 + 3  # arena + robots
     x = r.get_poses()
     r.set_velocities(np.arange(3), np.zeros((2, 3)))
+    clock.advance(0.010)  # the script's work since the last frame
     r.step()
-    assert len(waits) == 1 and 0 < waits[0] <= 0.033
+    assert clock.sleeps == [pytest.approx(0.023)]  # paced to one 0.033 s period
     centres = [p.xy for p in r._figure._chassis]
     np.testing.assert_allclose(np.array(centres).T, x[:2])
     with defaults.using(force_no_figure=True, force_no_real_time=True):
@@ -217,11 +219,11 @@ def test_figure_draws_robots_and_pacing_waits(monkeypatch):
 def test_no_pacing_without_a_figure_in_classic(monkeypatch):
     import robotarium_shim.rps.robotarium as module
 
-    waits = []
-    monkeypatch.setattr(module.time, "sleep", waits.append)
+    clock = FakeClock()
+    monkeypatch.setattr(module, "time", clock)
     r = Robotarium(number_of_robots=1, show_figure=False, sim_in_real_time=True)
     for _ in range(3):
         r.get_poses()
         r.set_velocities([0], np.zeros((2, 1)))
         r.step()
-    assert waits == []
+    assert clock.sleeps == []  # classic paces only when it draws

@@ -24,6 +24,7 @@ from robotarium_shim.backends.sim import SimBackend  # noqa: E402
 from robotarium_shim.rps import defaults  # noqa: E402
 from robotarium_shim.rps.robotarium import Robotarium  # noqa: E402
 from robotarium_shim.rps.utilities import misc  # noqa: E402
+from tests.fake_clock import FakeClock  # noqa: E402
 
 R, L, DT = 0.016, 0.11, 0.033
 WMAX = 0.2 / R  # rps 2.x: MAX_WHEEL_VELOCITY = MAX_LINEAR_VELOCITY / WHEEL_RADIUS
@@ -339,13 +340,19 @@ def test_gen2_attributes_pacing_and_figure(monkeypatch):
     import robotarium_shim.rps.robotarium as module
     from robotarium_shim.rps.utilities.misc import determine_font_size
 
-    waits = []
-    monkeypatch.setattr(module.time, "sleep", waits.append)
+    clock = FakeClock()
+    monkeypatch.setattr(module, "time", clock)
     r = gen2(2, np.zeros((3, 2)), sim_in_real_time=True)
     r.get_poses()
     r.set_velocities(np.arange(2), np.zeros((2, 2)))
+    clock.advance(0.005)
     r.step()
-    assert len(waits) == 1  # 2.x paces without a figure too
+    assert clock.sleeps == [pytest.approx(0.028)]  # 2.x paces without a figure too
+    r.get_poses()
+    r.set_velocities(np.arange(2), np.zeros((2, 2)))
+    clock.advance(0.050)  # a slow step: no wait, and the next period starts now
+    r.step()
+    assert len(clock.sleeps) == 1
     assert r.BASE_LENGTH == 0.11 and r.COLLISION_DIAMETER == 0.135 and not hasattr(r, "boundaries")
     assert r._fig is None and r.robot_colormap().name == "tab20"
     obstacles = np.array([[[0.0, -0.5], [0.0, 0.5]]])

@@ -182,10 +182,12 @@ def test_seed_and_steps_errors_name_the_option(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["run", "--seed", "-1"])
     assert exc.value.code == 2
-    assert "argument --seed: must be a non-negative integer, got -1" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "argument --seed: must be a non-negative integer (0, 1, 2, ...), got '-1'" in err
     with pytest.raises(SystemExit):
         main(["run", "--steps", "0"])
-    assert "argument --steps: must be a positive integer, got 0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "argument --steps: must be a positive integer (1, 2, 3, ...), got '0'" in err
 
 
 def test_coincident_initial_positions_name_the_robots_as_the_file_numbers_them(tmp_path):
