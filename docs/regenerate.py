@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import datetime
 import hashlib
 import json
@@ -56,8 +55,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for _path in (ROOT, ROOT / "docs"):
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
 
 README = ROOT / "README.md"
 RECORD = ROOT / "docs" / "measured.json"
@@ -265,7 +265,7 @@ def export_size() -> dict:
 def collected(marker: str) -> int:
     """How many tests ``pytest -m MARKER`` collects."""
     out = subprocess.run(
-        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", marker, "-p", "no:xdist"],
+        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", marker, "-n", "0"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -284,85 +284,13 @@ def test_counts() -> dict:
 def tier_times() -> dict:
     """Wall-clock seconds of the README's test command and of the slow tier, and the load."""
     out = {"load_before": round(os.getloadavg()[0], 2)}
-    for name, marker in (("fast", "not slow"), ("slow", "slow")):
+    for name, extra in (("fast", []), ("slow", ["-m", "slow", "-n", "0"])):  # as the README
         t0 = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", marker], cwd=ROOT)
+        done = subprocess.run([sys.executable, "-m", "pytest", "-q", *extra], cwd=ROOT)
         out[f"{name}_seconds"] = round(time.perf_counter() - t0)
         out[f"{name}_passed"] = done.returncode == 0
     out["load_after"] = round(os.getloadavg()[0], 2)
     out["cores"] = os.cpu_count()
-    return out
-
-
-# ------------------------------------------------------------------ benchmarks and studies
-
-
-def bench(script: str, *args: str) -> dict:
-    """Run ``bench/SCRIPT`` and return the JSON it prints."""
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / script), *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    return json.loads(done.stdout)
-
-
-def benches() -> dict:
-    out = {"load_before": round(os.getloadavg()[0], 2)}
-    for name in ("safety", "coverage", "step", "sweep"):
-        print(f"regenerate: bench/{name}.py ...", file=sys.stderr, flush=True)
-        out[name] = bench(f"{name}.py")
-    out["load_after"] = round(os.getloadavg()[0], 2)
-    return out
-
-
-def read_csv(path: Path) -> list[dict]:
-    with open(path, newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
-
-
-def sweep(spec: Path | str, figures_into: Path | None = None) -> dict:
-    """Run a sweep spec with ``hetcov sweep`` (two local workers) and return its tables."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "sweep"
-        t0 = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "robotarium_shim.app.cli", "sweep", str(spec), "--out",
-             str(out), "--workers", "2", "--quiet"],
-            cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
-        )  # fmt: skip
-        seconds = time.perf_counter() - t0
-        import pyarrow.parquet as pq
-
-        runs = pq.read_table(out / "runs.parquet").to_pylist()
-        if figures_into is not None:
-            shutil.copyfile(out / "comparison.png", figures_into / "comparison.png")
-        return {
-            "summary": read_csv(out / "summary.csv"),
-            "paired": read_csv(out / "paired.csv") if (out / "paired.csv").exists() else [],
-            "runs": [{k: v for k, v in r.items() if not k.startswith("per_robot.")} for r in runs],
-            "seconds": round(seconds),
-            "comparison": None if figures_into is None else sha256(figures_into / "comparison.png"),
-        }
-
-
-STUDY_SPECS = {
-    "baselines": "paper-baselines",
-    "calibration": ROOT / "docs" / "studies" / "calibration.toml",
-}
-
-
-def studies() -> dict:
-    out = {}
-    for name, spec in STUDY_SPECS.items():
-        print(f"regenerate: sweep {spec} ...", file=sys.stderr, flush=True)
-        out[name] = sweep(spec, FIGURES if name == "baselines" else None)
-    print("regenerate: the fixed-sensor Monte Carlo ...", file=sys.stderr, flush=True)
-    from tests.test_filter_consistency import monte_carlo_spread
-
-    out["monte_carlo"] = monte_carlo_spread()
     return out
 
 
@@ -551,8 +479,10 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
 
 
 def render_all(rec: dict) -> dict[str, str]:
+    from regenerate_studies import STUDY_RENDERERS
+
     blocks = {}
-    for name, render in RENDERERS.items():
+    for name, render in {**RENDERERS, **STUDY_RENDERERS}.items():
         with contextlib.suppress(KeyError):  # a part the record does not hold yet
             blocks[name] = render(rec)
     return blocks
@@ -728,8 +658,12 @@ def parts(args: argparse.Namespace) -> dict[str, Callable[[], object]]:
     if args.tiers:
         out["tiers"] = tier_times
     if args.bench:
+        from regenerate_studies import benches
+
         out["bench"] = benches
     if args.study:
+        from regenerate_studies import studies
+
         out["study"] = studies
     if args.only:
         out = {k: v for k, v in out.items() if k in args.only or k in ("machine", "generated")}
