@@ -174,6 +174,7 @@ def paper_facts(result, seconds: float | None, figures_into: str | Path | None) 
     facts["timing"] = {
         "run_seconds": None if seconds is None else round(seconds, 1),
         "step_median_ms": round(m["step_time_ms"]["median"], 2),
+        "machine": machine(),
     }
     if figures_into is not None:
         target = Path(figures_into)
@@ -249,6 +250,7 @@ def swarm_run(steps: int = SWARM_STEPS) -> dict:
         "timing": {
             "run_seconds": round(seconds, 1),
             "step_median_ms": round(m["step_time_ms"]["median"], 1),
+            "machine": machine(),
         },
     }
 
@@ -367,7 +369,7 @@ def render_paper_table(rec: dict) -> str:
     out += [
         "",
         f"A run with figures took {t0['run_seconds']:.0f} s here (controller step median "
-        f"{t0['step_median_ms']:.1f} ms; {rec['machine']}).",
+        f"{t0['step_median_ms']:.1f} ms; {t0['machine']}).",
     ]
     return "\n".join(out)
 
@@ -646,7 +648,6 @@ def parts(args: argparse.Namespace) -> dict[str, Callable[[], object]]:
     from robotarium_shim.app.scenario_io import load_scenario
 
     out: dict[str, Callable[[], object]] = {
-        "machine": machine,
         "generated": lambda: datetime.date.today().isoformat(),
         "pair_distance": lambda: load_scenario("paper").safety.pair_distance,
         "paper_seed0": lambda: run_paper(0, figures_into=str(FIGURES)),
@@ -666,7 +667,7 @@ def parts(args: argparse.Namespace) -> dict[str, Callable[[], object]]:
 
         out["study"] = studies
     if args.only:
-        out = {k: v for k, v in out.items() if k in args.only or k in ("machine", "generated")}
+        out = {k: v for k, v in out.items() if k in args.only or k == "generated"}
     return out
 
 

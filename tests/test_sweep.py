@@ -141,7 +141,7 @@ def test_command_line_mistakes_are_one_line_each(tmp_path, capsys):
     cases = [
         (["sweep", str(spec), "--out", str(tmp_path / "file")], "exists and is not a folder"),
         (["sweep", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "S")],
-         "no such sweep spec (shipped: paper-baselines.toml)"),
+         "no such sweep spec (shipped: noise-rules.toml, paper-baselines.toml)"),
         (["sweep", str(tmp_path / "latin1.toml"), "--out", str(tmp_path / "S")],
          "cannot read it as UTF-8 text"),
         (["sweep", str(spec)], "sweep needs SPEC and --out DIR (or --compare DIR)"),
