@@ -34,7 +34,11 @@ from controllers.config import Scenario, draw_priors
 from controllers.tracker import CoverageTracker, measurement_model
 from robotarium_shim.app.atomic import replacing
 from robotarium_shim.app.interrupts import Interrupted, interrupt_signals
-from robotarium_shim.app.metrics import compute_metrics, sensing_cost
+from robotarium_shim.app.metrics import (  # noqa: F401 - metric_windows: experiment's name
+    compute_metrics,
+    metric_windows,
+    sensing_cost,
+)
 from robotarium_shim.app.progress import Progress
 from robotarium_shim.app.runlog import RunLog
 from robotarium_shim.app.scenario_io import write_scenario

@@ -97,6 +97,18 @@ def compute_metrics(
     return metrics
 
 
+def metric_windows(steps: int) -> dict[str, str]:
+    """The steps each windowed metric of a ``steps``-step run is taken over, in words:
+    ``final`` (final_rmse, final_cost), ``nees`` (nees, within_2sigma) and ``shares``
+    (measuring_fraction, multi_robot_fraction)."""
+
+    def after(start: int) -> str:
+        return f"after step {start}" if steps > start else f"all {steps} steps"
+
+    final = f"last {FINAL_STEPS} steps" if steps > FINAL_STEPS else f"all {steps} steps"
+    return {"final": final, "nees": after(NEES_FROM), "shares": after(SHARE_FROM)}
+
+
 def time_stats_ms(seconds) -> dict:
     """``median``, ``p95`` and ``max`` of durations given in seconds, in milliseconds
     (None each when there are none)."""
