@@ -45,6 +45,8 @@ from robotarium_shim.app.scenario_io import load_scenario, load_scenario_with_so
 from tests.parity.record_return import paper_with_steps, returned_files, run_submission  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+# the module's fixtures (one export run, one results run) are built once, on one worker
+pytestmark = pytest.mark.xdist_group("robotarium-return")
 RECORDED_2X = ROOT / "tests" / "parity" / "data" / "robotarium_return_2x"
 STEPS = 40
 

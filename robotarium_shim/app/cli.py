@@ -510,8 +510,9 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
     results.add_argument("folder", type=Path, metavar="DIR", help="the returned files")
     results.add_argument("--out", type=Path, required=True, help="output folder")
     results.add_argument("--scenario", default=None,
-                         help="refuse DIR unless it is a run of this scenario (built-in name or "
-                         "TOML file), compared by hash")  # fmt: skip
+                         help="refuse DIR unless it is a run of this scenario, compared by hash: "
+                         + scenario_help("none: the scenario DIR holds").replace("default: ",
+                                                                                 "default "))  # fmt: skip
     results.add_argument("--video", action="store_true",
                          help="also write run.mp4 of the returned run (pip install "
                          "'hetcov[video]')")  # fmt: skip
