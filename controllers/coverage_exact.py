@@ -45,18 +45,18 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import csr_matrix
 
 from controllers.cells import CLOSURE_RTOL, CellGeometry, all_pairs_geometry, geometry_of_valid
 from controllers.component_screening import needed_components
 from controllers.density import GaussianMixture
 from controllers.gaussian_integrals import (
-    GREEN,
+    JAC,
     Components,
-    PieceIntegrals,
     Pieces,
+    Tasks,
+    cell_sums,
     components,
-    integrate_pieces,
+    integrate_tasks,
 )
 
 Array = NDArray[np.float64]
@@ -81,8 +81,6 @@ MASS_RTOL = 1e-7
 #: From this many mixture components, components a cell provably does not need are skipped
 #: (:mod:`controllers.component_screening`); the paper's two targets are integrated whole.
 SCREEN_FROM = 3
-#: Cells x pieces below which the incidence product is dense (above: sparse).
-_DENSE_INCIDENCE = 20_000
 
 
 class CoverageNumericsError(RuntimeError):
@@ -145,8 +143,78 @@ def _on_cells(
 ) -> ExactResult | str:
     """:func:`exact_coverage` on the cells ``geo``, or what its self-check found wrong."""
     n = p.shape[0]
-    # Pieces: the shared pieces, then the left and right edge pieces (the top and bottom
-    # edges carry no "G dy"); an edge piece is the line q0 + s t, t = (0, +-1).
+    pieces, plus, minus = _pieces(geo, n)
+    P = pieces.size
+    na = geo.arc_s.shape[0]
+    dens = np.zeros(P, dtype=bool)
+    origin = None
+    if jacobian:
+        dens[:na] = True
+        # The Jacobian's moments are taken about each arc's inner robot (no cancellation:
+        # the arc, that robot and both cells' centroids are a cell's size apart).
+        origin = np.zeros((P, 2))
+        origin[:na] = p[geo.arc_inner]
+    # Absolute accuracy floor of the quadrature: a cell's centroid moves by at most
+    # ~ (error / eps) times its distance to the robot, so 1e-12 eps is far below anything
+    # visible; every cell heavier than that gets its integrals to near machine precision.
+    atol = 1e-12 * min(mass_floor, 1e-2)
+    G = comp.size
+    prev_comp = None if previous is None else components(previous, d)
+    # The previous density rides along in the same integration when it pairs up component
+    # by component (one target each, one step apart): the panels are laid out for both and
+    # refined for the current density.
+    paired = previous is not None and _pairs_with(mixture, previous)
+    need = None
+    if G >= SCREEN_FROM:
+        need = needed_components(p, w, geo, mixture)[:, mixture.weights > 0]
+        if paired:  # the cells need either density's components
+            need |= needed_components(p, w, geo, previous)
+        if need.all():
+            need = None
+    tasks = _tasks(plus, minus, dens, n, G, need)
+    ride = prev_comp if paired else None
+    res = integrate_tasks(pieces, tasks, n, comp, d, atol, ride, origin, shared=need is None)
+    vals = _cell_values(tasks, res.green, res.green_abs, n, G)
+    masses, moments, cost = _moments(vals, comp, p, w)
+    problem = _self_check(masses, geo, comp, d)
+    if problem is not None:
+        return problem
+    denom = masses + mass_floor
+    centroids = (moments + mass_floor * p) / denom[:, None]
+    previous_centroids = None
+    if prev_comp is not None:
+        if paired:
+            vals_prev = _cell_values(tasks, res.ride_green, res.ride_abs, n, G)
+        else:  # the previous density alone, on every piece
+            Gp = prev_comp.size
+            alone = _tasks(plus, minus, np.zeros(P, dtype=bool), n, Gp, None)
+            r = integrate_tasks(pieces, alone, n, prev_comp, d, atol, shared=True)
+            vals_prev = _cell_values(alone, r.green, r.green_abs, n, Gp)
+        m_prev, q_prev, _ = _moments(vals_prev, prev_comp, p, w)
+        problem = _self_check(m_prev, geo, prev_comp, d)
+        if problem is not None:
+            return f"previous density: {problem}"
+        previous_centroids = (q_prev + mass_floor * p) / (m_prev + mass_floor)[:, None]
+    dc_dp = None
+    if jacobian:
+        dc_dp = _jacobian(p, w, geo, tasks, res.moments, centroids, denom, mass_floor)
+    return ExactResult(
+        masses=masses,
+        first_moments=moments,
+        centroids=centroids,
+        cost=cost,
+        dc_dp=dc_dp,
+        geometry=geo,
+        panels=res.panels,
+        unconverged_panels=res.unconverged,
+        previous_centroids=previous_centroids,
+    )
+
+
+def _pieces(geo: CellGeometry, n: int) -> tuple[Pieces, NDArray[np.int64], NDArray[np.int64]]:
+    """The pieces to integrate along: the shared pieces, then the left and right edge pieces
+    (the top and bottom edges carry no "G dy"; an edge piece is the line q0 + s t, t = (0,
+    +-1)); and the cells each adds to (``plus``) and subtracts from (``minus``, ``n``: none)."""
     na = geo.arc_s.shape[0]
     vert = (geo.edge_side & 1).nonzero()[0]  # sides 1 (right) and 3 (left)
     ne = vert.size
@@ -173,119 +241,35 @@ def _on_cells(
     minus = np.empty(P, dtype=np.int64)
     minus[:na] = geo.arc_inner
     minus[na:] = n
-    dens = np.zeros(P, dtype=bool)
-    if jacobian:
-        dens[:na] = True
-    # Absolute accuracy floor of the quadrature: a cell's centroid moves by at most
-    # ~ (error / eps) times its distance to the robot, so 1e-12 eps is far below anything
-    # visible; every cell heavier than that gets its integrals to near machine precision.
-    atol = 1e-12 * min(mass_floor, 1e-2)
-    G = comp.size
-    prev_comp = None if previous is None else components(previous, d)
-    # one integration for both densities when they pair up component by component
-    paired = previous is not None and _pairs_with(mixture, previous)
-    need = None
-    if G >= SCREEN_FROM:
-        need = needed_components(p, w, geo, mixture)[:, mixture.weights > 0]
-        if paired:  # the cells need either density's components
-            need |= needed_components(p, w, geo, previous)
-        if need.all():
-            need = None
-    res_prev = None
-    if need is None and paired:
-        res, res_prev = _integrate_paired(pieces, plus, minus, n, dens, mixture, previous, d, atol)
-    elif need is None:
-        res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
-    else:
-        res, res_prev = _integrate_screened(
-            pieces, plus, minus, dens, mixture, geo, d, atol, need, previous if paired else None
-        )
-    vals = _cell_values(res, plus, minus, n, need)
-    masses, moments, cost = _moments(vals, comp, p, w)
-    problem = _self_check(masses, geo, comp, d)
-    if problem is not None:
-        return problem
-    denom = masses + mass_floor
-    centroids = (moments + mass_floor * p) / denom[:, None]
-    previous_centroids = None
-    if prev_comp is not None:
-        if res_prev is None:  # not screened (or not pairable): the previous density alone
-            none = np.zeros(P, dtype=bool)
-            res_prev = integrate_pieces(pieces, plus, minus, n, none, prev_comp, d, atol=atol)
-            vals_prev = _cell_values(res_prev, plus, minus, n, None)
-        else:
-            vals_prev = _cell_values(res_prev, plus, minus, n, need)
-        m_prev, q_prev, _ = _moments(vals_prev, prev_comp, p, w)
-        problem = _self_check(m_prev, geo, prev_comp, d)
-        if problem is not None:
-            return f"previous density: {problem}"
-        previous_centroids = (q_prev + mass_floor * p) / (m_prev + mass_floor)[:, None]
-    dc_dp = None
-    if jacobian:
-        dc_dp = _jacobian(p, w, geo, res, centroids, denom, mass_floor)
-    return ExactResult(
-        masses=masses,
-        first_moments=moments,
-        centroids=centroids,
-        cost=cost,
-        dc_dp=dc_dp,
-        geometry=geo,
-        panels=res.panels,
-        unconverged_panels=res.unconverged,
-        previous_centroids=previous_centroids,
-    )
+    return pieces, plus, minus
 
 
-def _integrate_paired(
-    pieces: Pieces,
+def _tasks(
     plus: NDArray[np.int64],
     minus: NDArray[np.int64],
-    n: int,
     dens: NDArray[np.bool_],
-    mixture: GaussianMixture,
-    previous: GaussianMixture,
-    d: Domain,
-    atol: float,
-) -> tuple[PieceIntegrals, PieceIntegrals]:
-    """Both densities in one :func:`integrate_pieces` call (the unscreened path of
-    :func:`_integrate_screened` with ``previous``): the previous components with weight 0 in
-    the call, so the panels are refined for the current density and its density nodes are
-    the current one's."""
-    G = mixture.weights.size
-    comp = _riding_along(mixture, previous, d)
-    res = integrate_pieces(pieces, plus, minus, n, dens, comp, d, atol=atol)
-    current = PieceIntegrals(
-        res.green[:, :, :G], res.green_abs[:, :, :G], res.nodes, res.panels, res.unconverged
-    )
-    before = PieceIntegrals(
-        res.green[:, :, G:], res.green_abs[:, :, G:], [], res.panels, res.unconverged
-    )
-    return current, before
-
-
-def _riding_along(
-    mixture: GaussianMixture, previous: GaussianMixture | None, d: Domain
-) -> Components:
-    """The components of ``mixture`` followed by those of ``previous`` with weight 0: in one
-    :func:`integrate_pieces` call the previous components' integrals are computed on the
-    panels refined for ``mixture`` alone, and the density nodes are ``mixture``'s (the
-    previous density's weights are applied afterwards, in :func:`_moments`)."""
-    if previous is None:
-        return components(mixture, d)
-    G = mixture.weights.size
-    both = GaussianMixture(
-        np.concatenate((mixture.means, previous.means)),
-        np.concatenate((mixture.covariances, previous.covariances)),
-        np.concatenate((mixture.weights, previous.weights)),
-    )
-    comp = components(both, d)
-    return comp._replace(weight=np.concatenate((comp.weight[:G], np.zeros(G))))
-
-
-def _component(mixture: GaussianMixture, k: int) -> GaussianMixture:
-    """Component ``k`` of ``mixture`` alone."""
-    return GaussianMixture(
-        mixture.means[k : k + 1], mixture.covariances[k : k + 1], mixture.weights[k : k + 1]
+    n: int,
+    G: int,
+    need: NDArray[np.bool_] | None,
+) -> Tasks:
+    """The (piece, component) pairs to integrate: all of them (``need`` None), or those some
+    cell on either side needs (:func:`controllers.component_screening.needed_components`); a
+    side whose cell does not need the component counts for no cell (index ``n``), so the
+    task's tolerance comes from the cell that does and its integrals go to that cell only."""
+    P = plus.size
+    if need is None:
+        tp = np.arange(P).repeat(G)
+        tc = np.tile(np.arange(G), P)
+        return Tasks(tp, tc, plus[tp], minus[tp], dens[tp])
+    need_ext = np.vstack((need, np.zeros((1, G), dtype=bool)))
+    up, um = need_ext[plus], need_ext[minus]  # (P, G)
+    tp, tc = (up | um).nonzero()
+    return Tasks(
+        tp,
+        tc,
+        np.where(up[tp, tc], plus[tp], n),
+        np.where(um[tp, tc], minus[tp], n),
+        dens[tp],
     )
 
 
@@ -299,24 +283,14 @@ def _pairs_with(mixture: GaussianMixture, previous: GaussianMixture) -> bool:
     )
 
 
-def _cell_values(
-    res: PieceIntegrals,
-    plus: NDArray[np.int64],
-    minus: NDArray[np.int64],
-    n: int,
-    need: NDArray[np.bool_] | None,
-) -> Array:
+def _cell_values(tasks: Tasks, green: Array, green_abs: Array, n: int, G: int) -> Array:
     """Per cell and component, mass and first and second moments about the component's mean
     ``(4, N, G)``, each from the better-conditioned variant (L or R), summed over the cell's
-    pieces (a cell's partial sums of a component it does not need are dropped)."""
-    P, _, G = res.green.shape
-    cell = _by_cell(plus, minus, res.green.reshape(P, 8 * G), n, -1.0).reshape(n, 2, 4, G)
-    absm = _by_cell(plus, minus, res.green_abs.reshape(P, 2 * G), n, 1.0).reshape(n, 2, G)
-    if need is not None:
-        cell *= need[:, None, None, :]
-        absm *= need[:, None, :]
-    use_r = absm[:, 1] < absm[:, 0]  # (N, G): the better-conditioned variant
-    return np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)
+    tasks (a task's side whose cell does not need its component counts for no cell)."""
+    cell = cell_sums(tasks, green, n, G, -1.0).reshape(n, G, 2, 4)
+    absm = cell_sums(tasks, green_abs, n, G, 1.0)  # (N, G, 2)
+    use_r = absm[:, :, 1] < absm[:, :, 0]  # (N, G): the better-conditioned variant
+    return np.where(use_r[:, :, None], cell[:, :, 1], cell[:, :, 0]).transpose(2, 0, 1)
 
 
 def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, Array, float]:
@@ -333,98 +307,6 @@ def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, 
     dy = muy - p[:, 1, None]
     second = m2 + 2.0 * (dx * qx + dy * qy) + (dx * dx + dy * dy) * m0
     return masses, moments, float(((second @ wg) / (w * w)).sum())
-
-
-def _integrate_screened(
-    pieces: Pieces,
-    plus: NDArray[np.int64],
-    minus: NDArray[np.int64],
-    dens: NDArray[np.bool_],
-    mixture: GaussianMixture,
-    geo: CellGeometry,
-    d: Domain,
-    atol: float,
-    need: NDArray[np.bool_],
-    previous: GaussianMixture | None = None,
-) -> tuple[PieceIntegrals, PieceIntegrals | None]:
-    """:func:`integrate_pieces` one component at a time, each on the pieces of the cells
-    that need it (:func:`controllers.component_screening.needed_components`); a piece's side
-    whose cell does not need the component counts for no cell (index ``n``), so its
-    tolerance comes from the cell that does.  Density nodes carry per-side weights (0 or 1)
-    for the Jacobian rows of the two cells.
-
-    With ``previous`` (one component per component of ``mixture``), component g of both is
-    integrated in the same call on the same panels: the previous one with weight 0 in the
-    call, so that the panels are refined for the current density and the density nodes are
-    the current one's (a step apart, the two differ by far less than the panels resolve)."""
-    n, G = need.shape
-    P = pieces.size
-    width = 1 if previous is None else 2
-    green = np.zeros((width, P, GREEN, G))
-    green_abs = np.zeros((width, P, 2, G))
-    need_ext = np.vstack((need, np.zeros((1, G), dtype=bool)))
-    inner, outer = geo.arc_inner, geo.arc_outer
-    keep = np.flatnonzero(mixture.weights > 0)
-    nodes: list = []
-    panels = unconverged = 0
-    for g in range(G):
-        use_plus, use_minus = need_ext[plus, g], need_ext[minus, g]
-        idx = np.flatnonzero(use_plus | use_minus)
-        if idx.size == 0:
-            continue
-        k = keep[g]
-        before = None if previous is None else _component(previous, k)
-        comp = _riding_along(_component(mixture, k), before, d)
-        sub = Pieces(
-            frame=pieces.frame[idx], lo=pieces.lo[idx], hi=pieces.hi[idx], ends=pieces.ends[:, idx]
-        )
-        res = integrate_pieces(
-            sub,
-            np.where(use_plus[idx], plus[idx], n),
-            np.where(use_minus[idx], minus[idx], n),
-            n,
-            dens[idx],
-            comp,
-            d,
-            atol=atol,
-        )
-        for j in range(width):
-            green[j, idx, :, g] = res.green[:, :, j]
-            green_abs[j, idx, :, g] = res.green_abs[:, :, j]
-        for kk, q, fw in res.nodes:
-            arcs = idx[kk]  # density pieces are shared arcs: inner side a, outer side b
-            side = np.column_stack((need_ext[inner[arcs], g], need_ext[outer[arcs], g]))
-            nodes.append((arcs, q, fw, side.astype(np.float64)))
-        panels += res.panels
-        unconverged += res.unconverged
-    current = PieceIntegrals(green[0], green_abs[0], nodes, panels, unconverged)
-    if previous is None:
-        return current, None
-    return current, PieceIntegrals(green[1], green_abs[1], [], panels, unconverged)
-
-
-def _by_cell(
-    plus: NDArray[np.int64], minus: NDArray[np.int64], values: Array, n: int, sign: float
-) -> Array:
-    """Per cell, the sum of its pieces' ``values`` ``(P, C)``: ``+values`` for the cell a
-    piece adds to (``plus``) and ``sign * values`` for the one it subtracts from (``minus``;
-    index ``n`` is "no cell" and dropped) -- the signed (``sign = -1``) or absolute
-    (``sign = +1``) incidence matrix times ``values``, as a sparse product."""
-    P = values.shape[0]
-    if (n + 1) * P <= _DENSE_INCIDENCE:  # small teams: a dense product is cheaper to set up
-        dense = np.zeros((n + 1, P))
-        cols = np.arange(P)
-        dense[plus, cols] = 1.0
-        dense[minus, cols] = sign
-        return dense[:n] @ values
-    inc = csr_matrix(
-        (
-            np.concatenate((np.ones(P), np.full(P, sign))),
-            (np.concatenate((plus, minus)), np.concatenate((np.arange(P), np.arange(P)))),
-        ),
-        shape=(n + 1, P),
-    )
-    return np.asarray(inc[:n] @ values)
 
 
 def _self_check(masses: Array, geo: CellGeometry, comp: Components, d: Domain) -> str | None:
@@ -452,7 +334,8 @@ def _jacobian(
     p: Array,
     w: Array,
     geo: CellGeometry,
-    res: PieceIntegrals,
+    tasks: Tasks,
+    mom: Array,
     c: Array,
     denom: Array,
     eps: float,
@@ -464,55 +347,62 @@ def _jacobian(
     (q-p_b)/w_b^2|`` (Lemma 1 with (31)); hence ``dc_a/dp_a += int (q - c_a) f k_a^T ds /
     (m_a + eps)``, ``dc_a/dp_b -= int (q - c_a) f k_b^T ds / (m_a + eps)`` and symmetrically
     for ``b`` -- (35) and (36); blocks of non-neighbours stay zero, (37).
+
+    ``g`` is constant along each piece: ``(q - p_a)/w_a^2 - (q - p_b)/w_b^2 = (1/w_a^2 -
+    1/w_b^2)(q - centre)`` on an Apollonius circle (30) of that centre, and ``(p_b -
+    p_a)/w^2`` on a bisector.  So every integrand is a quadratic polynomial in ``q`` times
+    ``f ds``, and each piece's integrals follow from the moments of ``f ds`` along it
+    (``mom``, about the inner robot ``p_a``, from the same quadrature as the masses): with
+    ``q' = q - p_a``, ``int f (q - c_r)(q - p_s)^T = S2 - u S1^T - S1 v^T + S0 u v^T``,
+    ``u = c_r - p_a``, ``v = p_s - p_a``.  A row's moments count only the components its
+    cell needs (:func:`controllers.component_screening.needed_components`).
     """
     n = p.shape[0]
-    iw2 = 1.0 / (w * w)
-    # Robots' positions and centroids side by side: pc[0] = p, pc[1] = c.
-    pc = np.empty((2, n, 2))
-    pc[0] = p
-    pc[1] = c
-    ab_all = np.empty((geo.arc_inner.size, 2), dtype=np.int64)
-    ab_all[:, 0] = geo.arc_inner
-    ab_all[:, 1] = geo.arc_outer
-    wa, wb = w[geo.arc_inner], w[geo.arc_outer]
-    dinv = ((wb - wa) * (wb + wa) * iw2[geo.arc_inner] * iw2[geo.arc_outer])[:, None]
-    gap_b = (p[geo.arc_outer] - p[geo.arc_inner]) * iw2[geo.arc_outer][:, None]
-    flat, vals = [], []
-    for batch in res.nodes:  # one batch per quadrature rule: panels k, nodes (K, 2, m)
-        k, q, fw = batch[:3]
-        ab = ab_all[k]  # (K, 2): robots a, b of each panel
-        K, m = q.shape[0], q.shape[2]
-        # With the nodes along the last axis: Y[0] = [q - p_a, q - p_b] and Y[1] = [q - c_a,
-        # q - c_b], each (K, 2, 2, m) (panel, robot a/b, coordinate, node).
-        Y = q[None, :, None] - pc.take(ab, axis=1)[..., None]
-        # Kernels [d_a | d_b], d = (q - p)/w^2, and weights [(q - c_a) s_a | (q - c_b) s_b].
-        ker = Y[0] * iw2[ab][:, :, None, None]
-        # d_a - d_b = (1/w_a^2 - 1/w_b^2)(q - p_a) + (p_b - p_a)/w_b^2: no cancellation for
-        # robots close together (the plain difference loses log10(|q - p| / |p_b - p_a|)
-        # digits, and is 0 for equal weights and robots one ulp apart).
-        diff = dinv[k][:, :, None] * Y[0][:, 0] + gap_b[k][:, :, None]
-        fg = fw / np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2)  # f ds / g
-        lhs = Y[1] * (fg[:, None, :] / denom[ab][:, :, None])[:, :, None, :]
-        if len(batch) > 3:  # screened: only the rows of the cells that need the component
-            lhs *= batch[3][:, :, None, None]
-        # X[:, r, c] = int lhs_r ker_c; the blocks (a,a), (a,b), (b,a), (b,b) with signs.
-        X = lhs.reshape(K, 4, m) @ ker.reshape(K, 4, m).transpose(0, 2, 1)
-        X *= _SIGNS
-        idx = ab.repeat(2, axis=1)
-        idx *= 2
-        idx += _OFFSETS
-        flat.append((idx[:, :, None] * (2 * n) + idx[:, None, :]).ravel())
-        vals.append(X.ravel())
-    # Summed in panel order (as np.add.at would), over all rules at once.
-    if len(flat) == 1:
-        J = np.bincount(flat[0], weights=vals[0], minlength=4 * n * n)
-    elif flat:
-        J = np.bincount(np.concatenate(flat), weights=np.concatenate(vals), minlength=4 * n * n)
-    else:
-        J = np.zeros(4 * n * n)
+    na = geo.arc_inner.size
+    J = np.zeros(4 * n * n)
+    if na:
+        # Per arc, the moments seen by its inner (a) and outer (b) cell.
+        arc = tasks.piece
+        on = (arc < na) & tasks.density
+        M = np.zeros((2, na, JAC))
+        for side, used in enumerate((tasks.minus != n, tasks.plus != n)):
+            sel = on & used
+            np.add.at(M[side], arc[sel], mom[sel])
+        a, b = geo.arc_inner, geo.arc_outer
+        iw2 = 1.0 / (w * w)
+        # g = |(1/w_a^2 - 1/w_b^2)(q0 - p_a) + (p_b - p_a)/w_b^2| at the curve's q0, written
+        # without cancellation for robots close together or weights nearly equal.
+        dinv = (w[b] - w[a]) * (w[b] + w[a]) * iw2[a] * iw2[b]
+        pa = p[a]
+        gap = p[b] - pa
+        diff = dinv[:, None] * (geo.arc_q0 - pa) + gap * iw2[b][:, None]
+        ginv = 1.0 / np.hypot(diff[:, 0], diff[:, 1])
+        S0 = M[..., 0]  # (2, A)
+        S1 = M[..., 1:3]  # (2, A, 2)
+        S2 = np.empty((2, na, 2, 2))
+        S2[..., 0, 0] = M[..., 3]
+        S2[..., 0, 1] = S2[..., 1, 0] = M[..., 4]
+        S2[..., 1, 1] = M[..., 5]
+        u = np.stack((c[a] - pa, c[b] - pa))  # (2, A, 2): row robots' centroids about p_a
+        v = np.stack((np.zeros_like(gap), gap))  # (2, A, 2): column robots about p_a
+        # T[r, s] = S2_r - u_r S1_r^T - S1_r v_s^T + S0_r u_r v_s^T, (r, s, A, 2, 2)
+        us1 = u[:, :, :, None] * S1[:, :, None, :]
+        s1v = S1[:, None, :, :, None] * v[None, :, :, None, :]
+        uv = (S0[..., None] * u)[:, None, :, :, None] * v[None, :, :, None, :]
+        T = (S2 - us1)[:, None] - s1v + uv
+        rob = np.stack((a, b))  # (2, A)
+        # X_rs = T_rs / (g denom_r w_s^2), with the signs of (35)-(36): + on (a, a) and
+        # (b, b), - on (a, b) and (b, a).
+        scale = ginv / denom[rob]  # (2, A): per row robot
+        X = T * (scale[:, None, :, None, None] * iw2[rob][None, :, :, None, None])
+        X[0, 1] *= -1.0
+        X[1, 0] *= -1.0
+        row = 2 * rob[:, None, :, None, None] + _XY[:, None]  # (r, 1, A, 2, 1)
+        col = 2 * rob[None, :, :, None, None] + _XY[None, :]  # (1, s, A, 1, 2)
+        flat = row * (2 * n) + col
+        J += np.bincount(flat.ravel(), weights=X.ravel(), minlength=4 * n * n)
     J[:: 2 * n + 1] += (eps / denom).repeat(2)
     return J.reshape(2 * n, 2 * n)
 
 
-_SIGNS = np.array([[1.0, 1.0, -1.0, -1.0]] * 2 + [[-1.0, -1.0, 1.0, 1.0]] * 2)
-_OFFSETS = np.array([0, 1, 0, 1])
+_XY = np.arange(2)

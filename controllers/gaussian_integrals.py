@@ -106,8 +106,9 @@ _MAX_REFINED = 20000
 class Components(NamedTuple):
     """Per-component constants of a :class:`GaussianMixture` (see the module docstring).
 
-    ``line_*`` describe the break lines ``line_e . q = line_c`` with widths ``line_om``
-    (unit normals), one row per (component, family) that can matter.
+    ``lines[g, f] = (ex, ey, c, om)`` describes break-line family ``f`` of component ``g``:
+    the lines ``e . q = c + k step om`` (unit normal ``e``, width ``om``); a family that
+    cannot matter has ``e = 0`` and ``om = inf`` (no crossings, never "changes").
     """
 
     weight: Array  # (G,)
@@ -116,11 +117,9 @@ class Components(NamedTuple):
     beta: Array  # S_xy / S_yy
     sc: Array  # conditional sd of x given y
     norm_y: Array  # 1 / (sqrt(2 pi) sy)
-    left: IntArray  # components whose left-edge terms are kept
-    right: IntArray  # components whose right-edge terms are kept
-    line_e: Array  # (L, 2)
-    line_c: Array  # (L,)
-    line_om: Array  # (L,)
+    left: NDArray[np.bool_]  # (G,) whether the component's left-edge terms are kept
+    right: NDArray[np.bool_]  # (G,) whether its right-edge terms are kept
+    lines: Array  # (G, 4, 4) break-line families (see above)
     box_mass: Array  # (G,) each component's probability of the domain (_box_masses)
 
     @property
@@ -165,7 +164,8 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
     use[:2] = True
     use[2], use[3] = left, right
     use[2:] &= nz & (np.abs(ye - muy) < _RELEVANT_SIGMAS * sy)
-    lines = rows.transpose(0, 2, 1)[use]  # (L, 4)
+    lines = rows.transpose(2, 0, 1).copy()  # (G, family, (ex, ey, c, om))
+    lines[~use.T] = (0.0, 0.0, 0.0, np.inf)
     # Per coordinate (x, y), (3, 2, 1, G): the marginal sd, the regression coefficient on
     # the other coordinate (y on x, x on y) and the conditional sd (of y given x, of x
     # given y), for _box_masses.
@@ -180,11 +180,9 @@ def components(mixture: GaussianMixture, domain: Domain) -> Components:
         beta=beta,
         sc=sc,
         norm_y=_INV_SQRT_2PI / sy,
-        left=left.nonzero()[0],
-        right=right.nonzero()[0],
-        line_e=lines[:, :2],
-        line_c=lines[:, 2],
-        line_om=lines[:, 3],
+        left=left,
+        right=right,
+        lines=lines,
         box_mass=_box_masses(mu, par, domain),
     )
 
@@ -228,25 +226,26 @@ _TINY = 1e-150  # (1 / _TINY times a z-score stays finite)
 
 
 def green_values(
-    x: Array, y: Array, comp: Components, domain: Domain, weight: Array | None = None
+    x: Array, y: Array, comp: Components, g: IntArray, domain: Domain, weight: Array | None = None
 ) -> tuple[Array, Array]:
-    """Antiderivatives at points ``(x, y)`` ``(M,)`` for every component.
+    """Antiderivatives at the nodes ``(x, y)`` ``(k, m)`` of ``m`` panels, panel ``j`` taking
+    component ``g[j]`` of ``comp``.
 
-    Returns ``V`` of shape ``(8, G, M)``: index ``4 v + j`` holds variant ``v`` (0 = L,
-    1 = R) of moment ``j``: the antiderivatives in ``x`` of ``g``, ``(x - mu_x) g``,
-    ``(y - mu_y) g`` and ``|q - mu|^2 g``, times ``weight`` ``(M,)`` if given; and the
-    component densities ``g`` ``(G, M)`` (unweighted).
+    Returns ``V`` of shape ``(8, k, m)``: index ``4 v + j`` holds variant ``v`` (0 = L,
+    1 = R) of moment ``j``: the antiderivatives in ``x`` of the component's density ``f``,
+    ``(x - mu_x) f``, ``(y - mu_y) f`` and ``|q - mu|^2 f``, times ``weight`` ``(k, m)`` if
+    given; and the densities ``f`` ``(k, m)`` (unweighted).
     """
-    G, M = comp.size, x.size
-    mu = comp.mu
-    yc = y - mu[:, 1, None]  # (G, M)
-    u = yc / comp.sy[:, None]
+    k, m = x.shape
+    mux, muy = comp.mu[g, 0], comp.mu[g, 1]
+    yc = y - muy  # (k, m)
+    u = yc / comp.sy[g]
     ny = np.exp(-0.5 * u * u)
-    ny *= comp.norm_y[:, None]
-    mc = comp.beta[:, None] * yc
-    xm = x - mu[:, 0, None]
+    ny *= comp.norm_y[g]
+    mc = comp.beta[g] * yc
+    xm = x - mux
     xm += mc  # x_c + m
-    sc = comp.sc[:, None]
+    sc = comp.sc[g]
     z = (xm - 2.0 * mc) / sc
     phi = np.exp(-0.5 * z * z)
     phi *= _INV_SQRT_2PI
@@ -265,14 +264,15 @@ def green_values(
     m2L = m2s2 * cdf - xs
     m1R = mc * ccdf + sphi
     m2R = m2s2 * ccdf + xs
-    if comp.left.size:
-        _edge_terms(comp, comp.left, domain[0], mc, m2s2, cdf, m1L, m2L, -1.0)
-    if comp.right.size:
-        _edge_terms(comp, comp.right, domain[1], mc, m2s2, ccdf, m1R, m2R, 1.0)
+    left, right = comp.left[g], comp.right[g]
+    if left.any():
+        _edge_terms(mux, sc, left, domain[0], mc, m2s2, cdf, m1L, m2L, -1.0)
+    if right.any():
+        _edge_terms(mux, sc, right, domain[1], mc, m2s2, ccdf, m1R, m2R, 1.0)
     f = ny * phi / sc
     if weight is not None:
         ny *= weight
-    V = np.empty((8, G, M))
+    V = np.empty((8, k, m))
     yc2 = yc * yc
     g0 = np.multiply(ny, cdf, out=V[0])
     np.multiply(ny, m1L, out=V[1])
@@ -289,8 +289,9 @@ def green_values(
 
 
 def _edge_terms(
-    comp: Components,
-    k: IntArray,
+    mux: Array,
+    sc: Array,
+    sel: NDArray[np.bool_],
     edge: float,
     mc: Array,
     m2s2: Array,
@@ -299,25 +300,20 @@ def _edge_terms(
     d2: Array,
     sign: float,
 ) -> None:
-    """Subtract, in place, the conditional moments beyond ``edge`` for components ``k``
-    (rows of the ``(G, M)`` arrays): ``sign = -1`` for the left edge (the part left of it),
-    ``+1`` for the right edge (the part right of it)."""
-    if k.size == comp.size:
-        idx: slice | IntArray = slice(None)
-    elif k[-1] - k[0] + 1 == k.size:  # a contiguous run: use views, not copies
-        idx = slice(int(k[0]), int(k[-1]) + 1)
-    else:
-        idx = k
-    mck = mc[idx]
-    sck = comp.sc[idx, None]
-    e_m = (edge - comp.mu[idx, 0, None]) + mck
+    """Subtract, in place, the conditional moments beyond ``edge`` on the panels ``sel``
+    (columns of the ``(k, m)`` arrays; ``mux``, ``sc`` per panel): ``sign = -1`` for the left
+    edge (the part left of it), ``+1`` for the right edge (the part right of it)."""
+    idx: slice | IntArray = slice(None) if sel.all() else sel.nonzero()[0]
+    mck = mc[:, idx]
+    sck = sc[idx]
+    e_m = (edge - mux[idx]) + mck
     ze = (e_m - 2.0 * mck) / sck
     sphie = np.exp(-0.5 * ze * ze)
     sphie *= sck * _INV_SQRT_2PI
     ce = ndtr(-sign * ze)
-    d0[idx] -= ce
-    d1[idx] -= mck * ce + sign * sphie
-    d2[idx] -= m2s2[idx] * ce + sign * e_m * sphie
+    d0[:, idx] -= ce
+    d1[:, idx] -= mck * ce + sign * sphie
+    d2[:, idx] -= m2s2[:, idx] * ce + sign * e_m * sphie
 
 
 class Pieces(NamedTuple):
@@ -362,54 +358,110 @@ class Pieces(NamedTuple):
         return self.ends[1]
 
 
-class PieceIntegrals(NamedTuple):
-    """Result of :func:`integrate_pieces`.
+class Tasks(NamedTuple):
+    """What to integrate: task ``t`` is component ``comp[t]`` along piece ``piece[t]``, added to
+    cell ``plus[t]`` and subtracted from cell ``minus[t]`` (``n_cells``: no cell -- a side
+    whose cell does not need the component), with the density's moments for the Jacobian
+    where ``density[t]``.  Only the (piece, component) pairs some cell needs are tasks, so one
+    integration covers every component without evaluating any component where no cell
+    needs it."""
 
-    Attributes:
-        green: ``(P, 8, G)`` integrals of ``V dy`` (see :func:`green_values`) per piece.
-        green_abs: ``(P, 2, G)`` integrals of ``|G0 dy|`` (the conditioning of each variant).
-        nodes: per quadrature rule, the accepted panels on the pieces with ``density``:
-            ``(piece (K,), nodes (K, 2, k), mixture density times the weight (K, k))``
-            (for the boundary integrals (35)-(36)).
-        panels: number of accepted panels; unconverged: panels left by the safety net's
-            limits (0 in every case we have seen).
-    """
+    piece: IntArray
+    comp: IntArray
+    plus: IntArray
+    minus: IntArray
+    density: NDArray[np.bool_]
 
-    green: Array
-    green_abs: Array
-    nodes: list
+    @property
+    def size(self) -> int:
+        return int(self.piece.size)
+
+
+#: Rows of a task's (and a panel's) values: the ``GREEN`` integrals of its component, the
+#: ``ABS`` absolute sums (L mass, R mass, density) that scale the error checks; with a
+#: riding-along component, its ``GREEN`` integrals and L and R absolute sums; with the
+#: Jacobian, the ``JAC`` moments of the density along the piece (``sum f ds`` and its first
+#: and second moments about the task's origin: 1, x, y, x^2, x y, y^2).
+JAC = 6
+_RIDE = GREEN + 2
+
+
+class TaskIntegrals(NamedTuple):
+    """Result of :func:`integrate_tasks`: ``values`` ``(T, rows)`` per task (rows as above),
+    the number of accepted panels, and the panels left by the safety net's limits
+    (``unconverged``; 0 in every case we have seen)."""
+
+    values: Array
+    ride: bool
+    jac: bool
     panels: int
     unconverged: int
 
+    @property
+    def green(self) -> Array:
+        """``(T, 8)``: the integrals of ``V dy`` (:func:`green_values`)."""
+        return self.values[:, :GREEN]
 
-def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
-    """Crossings ``(piece, s)`` of the pieces with the break lines (module docstring)."""
-    E, c0, om = comp.line_e, comp.line_c, comp.line_om
-    if E.shape[0] == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    @property
+    def green_abs(self) -> Array:
+        """``(T, 2)``: the integrals of ``|G0 dy|`` of the L and R variants."""
+        return self.values[:, GREEN : GREEN + 2]
+
+    @property
+    def ride_green(self) -> Array | None:
+        return self.values[:, GREEN_ROWS : GREEN_ROWS + GREEN] if self.ride else None
+
+    @property
+    def ride_abs(self) -> Array | None:
+        return self.values[:, GREEN_ROWS + GREEN : GREEN_ROWS + _RIDE] if self.ride else None
+
+    @property
+    def moments(self) -> Array | None:
+        """``(T, 6)``: ``sum w_g f ds`` and its moments about the origin (:func:`integrate_tasks`)."""
+        return self.values[:, -JAC:] if self.jac else None
+
+
+def _task_lines(comp: Components, ride: Components | None, g: IntArray, shared: bool) -> Array:
+    """The break-line families of each task, ``(T, F, 4)``: its component's (and its
+    riding-along partner's), or with ``shared`` every component's (every task of a piece then
+    has the same panels)."""
+    both = comp.lines if ride is None else np.concatenate((comp.lines, ride.lines), axis=1)
+    if shared:
+        flat = both.reshape(1, -1, 4)
+        return np.broadcast_to(flat, (g.size,) + flat.shape[1:])
+    return both.take(g, axis=0)
+
+
+def _feature_breaks(pieces: Pieces, tp: IntArray, lines: Array) -> tuple[IntArray, Array]:
+    """Crossings ``(task, s)`` of each task's piece ``tp`` with its break lines (module
+    docstring)."""
+    T, F = lines.shape[:2]
+    E, c0, om = lines[..., :2], lines[..., 2], lines[..., 3]
     # Range of e . q over each piece (conservative): the chord's end points widened by
     # the sagitta, or the whole circle for arcs of more than half a turn.
-    P, L = pieces.size, E.shape[0]
-    l01 = pieces.ends @ E.T  # (2, P, L)
+    fr = pieces.frame.take(tp, axis=0)
+    ends = pieces.ends[:, tp]  # (2, T, 2)
+    l01 = np.einsum("etk,tfk->etf", ends, E)  # (2, T, F)
     lmin, lmax = np.minimum(l01[0], l01[1]), np.maximum(l01[0], l01[1])
-    kap = pieces.kappa
+    kap = fr[:, 6]
     curved = kap > 0
-    R = np.divide(1.0, kap, out=np.zeros(P), where=curved)[:, None]  # 0 for lines
-    ang = kap * (pieces.hi - pieces.lo)
+    R = np.divide(1.0, kap, out=np.zeros(T), where=curved)[:, None]  # 0 for lines
+    ang = kap * (pieces.hi[tp] - pieces.lo[tp])
     sag = (2.0 * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2)[:, None] * R
     lmin -= sag
     lmax += sag
     big = ang > np.pi
     if big.any():
         Rb = R[big]
-        fb = pieces.frame[big]
-        lc = (fb[:, 0:2] + Rb * fb[:, 4:6]) @ E.T
+        fb = fr[big]
+        lc = np.einsum("tk,tfk->tf", fb[:, 0:2] + Rb * fb[:, 4:6], E[big])
         lmin[big] = lc - Rb
         lmax[big] = lc + Rb
-    step = _BREAK_STEP * om
+    step = _BREAK_STEP * om  # inf for the families that cannot matter: no crossings
     kmax = int(_BREAK_SPAN // _BREAK_STEP)
-    klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
-    khi = np.minimum(np.floor((lmax - c0) / step), kmax)
+    with np.errstate(invalid="ignore"):
+        klo = np.maximum(np.ceil((lmin - c0) / step), -kmax)
+        khi = np.minimum(np.floor((lmax - c0) / step), kmax)
     # A piece over which every factor changes by less than one step needs no break.
     count = np.where(lmax - lmin > step, np.maximum(khi - klo + 1.0, 0.0), 0.0).astype(np.int64)
     count = count.ravel()
@@ -420,212 +472,227 @@ def _feature_breaks(pieces: Pieces, comp: Components) -> tuple[IntArray, Array]:
     combo = idx.repeat(cnt)
     kk = np.arange(combo.size) - (cnt.cumsum() - cnt).repeat(cnt)
     kk = kk + klo.ravel()[idx].repeat(cnt)
-    pi_, li = np.divmod(combo, L)
-    # e . q0, e . t, e . n for every (piece, line) pair, then pick the combinations.
-    eq, et, en = (pieces.frame[:, :6].reshape(P, 3, 2) @ E.T)[pi_, :, li].T
-    kp = kap[pi_]
-    roots = crossing_parameters(kp, 0.0, et, en, eq - (c0[li] + kk * step[li]))  # (M, 2)
-    lo, hi = pieces.lo[pi_, None], pieces.hi[pi_, None]
+    ti, li = np.divmod(combo, F)
+    # e . q0, e . t, e . n for every (task, line) combination.
+    e = E[ti, li]  # (M, 2)
+    f3 = fr[ti, :6].reshape(-1, 3, 2)
+    eq, et, en = np.einsum("mjk,mk->jm", f3, e)
+    kp = kap[ti]
+    roots = crossing_parameters(kp, 0.0, et, en, eq - (c0[ti, li] + kk * step[ti, li]))  # (M, 2)
+    p_ = tp[ti]
+    lo, hi = pieces.lo[p_, None], pieces.hi[p_, None]
     curved = kp[:, None] > 0
     per = 2.0 * np.pi / np.where(curved, kp[:, None], 1.0)
     s = np.where(curved, lo + np.mod(roots - lo, per), roots)
     r, c = ((s > lo) & (s < hi)).nonzero()
-    return pi_[r], s[r, c]
+    return ti[r], s[r, c]
 
 
-def _initial_panels(pieces: Pieces, comp: Components) -> tuple[IntArray, Array, Array]:
-    """Panels ``(piece, a, b)``: the pieces cut at the break lines and every
+def _initial_panels(pieces: Pieces, tp: IntArray, lines: Array) -> tuple[IntArray, Array, Array]:
+    """Panels ``(task, a, b)``: each task's piece cut at its break lines and every
     ``_MAX_PANEL_ANGLE`` of turn."""
-    P = pieces.size
-    length = pieces.hi - pieces.lo
-    nang = np.ceil(pieces.kappa * length / _MAX_PANEL_ANGLE).astype(np.int64)
+    T = tp.size
+    lo, hi = pieces.lo[tp], pieces.hi[tp]
+    length = hi - lo
+    nang = np.ceil(pieces.kappa[tp] * length / _MAX_PANEL_ANGLE).astype(np.int64)
     more = (nang > 1).nonzero()[0]
-    pid = [np.arange(P), np.arange(P)]
-    s = [pieces.lo, pieces.hi]
+    tid = [np.arange(T), np.arange(T)]
+    s = [lo, hi]
     if more.size:
         cnt = nang[more] - 1
         ap = more.repeat(cnt)
         j = np.arange(ap.size) - (cnt.cumsum() - cnt).repeat(cnt) + 1
-        pid.append(ap)
-        s.append(pieces.lo[ap] + length[ap] * (j / nang[ap]))
-    fp, fs = _feature_breaks(pieces, comp)
-    pid = np.concatenate(pid + [fp])
+        tid.append(ap)
+        s.append(lo[ap] + length[ap] * (j / nang[ap]))
+    ft, fs = _feature_breaks(pieces, tp, lines)
+    tid = np.concatenate(tid + [ft])
     s = np.concatenate(s + [fs])
-    order = np.lexsort((s, pid))
-    pid, s = pid[order], s[order]
-    same = (pid[1:] == pid[:-1]) & (s[1:] > s[:-1])
-    return pid[:-1][same], s[:-1][same], s[1:][same]
+    order = np.lexsort((s, tid))
+    tid, s = tid[order], s[order]
+    same = (tid[1:] == tid[:-1]) & (s[1:] > s[:-1])
+    return tid[:-1][same], s[:-1][same], s[1:][same]
 
 
 class PanelEval(NamedTuple):
-    """One rule's panels and their values: ``k`` nodes per panel, the panels' pieces and
-    parameter intervals ``[a, b]``, the node sums ``vals`` ``(GREEN_ROWS G, m)`` (rows: the
-    ``GREEN`` integrals, then the ``ABS`` absolute sums), the Legendre ``tail`` estimates, and
-    the density ``nodes`` ``(points, weights)``."""
+    """One rule's panels and their values: ``k`` nodes per panel, the panels' tasks and
+    parameter intervals ``[a, b]``, the node sums ``vals`` ``(rows, m)`` and the Legendre
+    ``tail`` estimates ``(ABS, m)`` of the checked quantities."""
 
     k: int
-    pid: IntArray
+    tid: IntArray
     a: Array
     b: Array
     vals: Array
     tail: Array
-    nodes: tuple[Array, Array]
 
 
-class Accepted(NamedTuple):
-    """Panels whose values are final: rule, pieces, values, density nodes."""
-
-    k: int
-    pid: IntArray
-    vals: Array
-    nodes: tuple[Array, Array]
-
-
-def integrate_pieces(
+def integrate_tasks(
     pieces: Pieces,
-    plus: IntArray,
-    minus: IntArray,
+    tasks: Tasks,
     n_cells: int,
-    density_pieces: NDArray[np.bool_],
     comp: Components,
     domain: Domain,
     atol: float,
+    ride: Components | None = None,
+    origin: Array | None = None,
+    shared: bool = False,
     rtol: float = _CHECK_RTOL,
-) -> PieceIntegrals:
-    """Integrals of ``V dy`` (:func:`green_values`) along the pieces, and the density at
-    the final nodes of ``density_pieces``.
+) -> TaskIntegrals:
+    """Integrals of ``V dy`` (:func:`green_values`) of each task's component along its piece,
+    in one pass over all tasks (:class:`Tasks`).
 
-    ``plus``/``minus`` are the cells each piece adds to / subtracts from (``n_cells`` for
-    none).  Panels come from :func:`_initial_panels`, with ``GL_NODES`` nodes each -- or,
-    when there are many panels, ``GL_NODES // 2`` on those over which every Gaussian factor
-    changes by at most ``_SMOOTH_WIDTHS`` of its widths and an arc turns by at most
-    ``_SMOOTH_ANGLE``.  Safety net: a panel is halved when its integrand's two highest
-    Legendre coefficients (per component and variant, times the component's weight) exceed
-    ``max(atol, rtol * scale, rounding)``, ``scale`` being the smallest scale (sum of
-    absolute boundary terms, over components, of the variant it uses; for the density, of
-    the density integrals) among the cells that use the value.
+    ``ride``: components (one per component of ``comp``) integrated on the same panels as
+    their partners, for dc/dt (38): the panels are laid out for both (their break lines) and
+    refined for ``comp`` alone.  ``origin`` ``(P, 2)``: with it, the tasks with ``density``
+    also get the moments of ``w_g f ds`` about their piece's origin (the Jacobian's
+    integrals (35)-(36), :func:`controllers.coverage_exact._jacobian`).  ``shared``: every
+    task's panels are cut at every component's break lines (when every component is
+    integrated on every piece, as without screening: a cell deep in one component's tail is
+    then also resolved where another component's lines cross it), else at its own.
+
+    Panels come from :func:`_initial_panels`, with ``GL_NODES`` nodes each -- or, when there
+    are many panels, ``GL_NODES // 2`` on those over which every Gaussian factor changes by
+    at most ``_SMOOTH_WIDTHS`` of its widths and an arc turns by at most ``_SMOOTH_ANGLE``.
+    Safety net: a panel is halved when its integrand's two highest Legendre coefficients
+    (per variant, times the component's weight) exceed ``max(atol, rtol * scale,
+    rounding)``, ``scale`` being the smallest scale (sum of absolute boundary terms of the
+    variant it uses; for the density, of the density integrals) among the cells that use the
+    value: over all the cell's components with ``shared``, else of the task's component
+    alone (screened, each component is held to its own scale in the cell).
     """
-    P, G = pieces.size, comp.size
-    if P == 0 or G == 0:
-        return PieceIntegrals(np.zeros((P, 8, G)), np.zeros((P, 2, G)), [], 0, 0)
-    pid, a, b = _initial_panels(pieces, comp)
-    if pid.size >= _TIER_MIN_PANELS:
-        smooth = _smooth_panels(pieces, comp, pid, a, b)
+    T = tasks.size
+    rows = GREEN_ROWS + (_RIDE if ride is not None else 0) + (JAC if origin is not None else 0)
+    if T == 0:
+        return TaskIntegrals(np.zeros((0, rows)), ride is not None, origin is not None, 0, 0)
+    G = comp.size
+    lines = _task_lines(comp, ride, tasks.comp, shared)
+    tid, a, b = _initial_panels(pieces, tasks.piece, lines)
+    if tid.size >= _TIER_MIN_PANELS:
+        smooth = _smooth_panels(pieces, tasks.piece, lines, tid, a, b)
         groups = [
-            (k, pid[sel], a[sel], b[sel])
+            (k, tid[sel], a[sel], b[sel])
             for k, sel in ((GL_NODES // 2, smooth), (GL_NODES, ~smooth))
             if sel.any()
         ]
     else:
-        groups = [(GL_NODES, pid, a, b)]
-    evals = [
-        PanelEval(
-            k, pg, ag, bg, *_panel_values(pieces, density_pieces, comp, domain, pg, ag, bg, k)
-        )
-        for k, pg, ag, bg in groups
-    ]
+        groups = [(GL_NODES, tid, a, b)]
+
+    def evaluate(k: int, tg: IntArray, ag: Array, bg: Array) -> PanelEval:
+        vals, tail = _panel_values(pieces, tasks, comp, ride, origin, domain, tg, ag, bg, k)
+        return PanelEval(k, tg, ag, bg, vals, tail)
+
+    evals = [evaluate(*grp) for grp in groups]
     eps64 = _EPS64
-    wg = comp.weight
-    wq = np.concatenate((wg, wg, wg))[:, None]
+    wt = comp.weight[tasks.comp]  # (T,) each task's component weight
     if len(evals) == 1:
-        pid_all, vals_all, tail_all = evals[0].pid, evals[0].vals, evals[0].tail
+        tid_all, vals_all, tail_all = evals[0].tid, evals[0].vals, evals[0].tail
     else:
-        pid_all = np.concatenate([e.pid for e in evals])
+        tid_all = np.concatenate([e.tid for e in evals])
         vals_all = np.concatenate([e.vals for e in evals], axis=1)
         tail_all = np.concatenate([e.tail for e in evals], axis=1)
-    absum_all = vals_all[GREEN * G :]
-    # Per piece: its integrals and absolute sums (the integrals are the result if no panel
-    # is refined).  A cell's scale (below) is at least the scale of any one of its pieces
-    # (its own absolute sum for the quantity; and the sum over components of the weighted
-    # smaller of the L and R absolute sums, or of the density's), so panels whose tails are
-    # below rtol times their piece's scale pass whatever the cells; when all do (the usual
-    # case), the cells' scales are not needed.
-    piece_sums = _sum_by_piece(pid_all, vals_all, P)  # (P, 11G)
-    sums = piece_sums[:, GREEN * G :]  # (P, 3G): the absolute sums
-    sums_t = sums.T
-    own_m = np.minimum(sums[:, :G], sums[:, G : 2 * G]) @ wg
-    own_f = sums[:, 2 * G :] @ wg
-    own = np.maximum(
-        sums_t * wq,
-        np.concatenate((own_m, own_m, own_f)).reshape(3, 1, P).repeat(G, 1).reshape(3 * G, P),
-    )
-    tail_w = tail_all * wq
-    eps_w = eps64 * absum_all * wq
-    floor = np.maximum(eps_w, atol)
-    first = [Accepted(e.k, e.pid, e.vals, e.nodes) for e in evals]
-    if (tail_w <= np.maximum(rtol * own.take(pid_all, axis=1), floor)).all():
-        return _collect(density_pieces, G, first, 0, piece_sums)
-    # Cells' scales from the first evaluation.
-    inc = np.zeros((n_cells + 1, P))
-    cols = np.arange(P)
-    inc[plus, cols] = 1.0
-    inc[minus, cols] = 1.0
-    cell_abs = inc @ sums  # (cells + 1, 3G)
-    absL, absR = cell_abs[:, :G], cell_abs[:, G : 2 * G]
+    # Per task: its integrals and absolute sums (the integrals are the result if no panel is
+    # refined).  A cell's scale (below) is at least the weighted absolute sum of any one
+    # task it uses, so panels whose tails are below rtol times their task's pass whatever
+    # the cells; when all do (the usual case), the cells' scales are not needed.
+    task_sums = _sum_by_piece(tid_all, vals_all, T)  # (T, rows)
+    sums = task_sums[:, GREEN:GREEN_ROWS]  # (T, 3): the absolute sums
+    wp = wt[tid_all]
+    tail_w = tail_all * wp
+    floor = np.maximum(eps64 * vals_all[GREEN:GREEN_ROWS] * wp, atol)
+    own = (sums * wt[:, None]).T  # (3, T)
+    if (tail_w <= np.maximum(rtol * own.take(tid_all, axis=1), floor)).all():
+        return TaskIntegrals(task_sums, ride is not None, origin is not None, tid_all.size, 0)
+    # Cells' scales from the first evaluation: per cell, quantity and component.
+    cell_abs = _scatter_cells(tasks, sums, sums, n_cells, G)  # (cells + 1, G, 3)
+    absL, absR = cell_abs[:, :, 0], cell_abs[:, :, 1]
     use_r = absR < absL
-    mass_scale = np.minimum(absL, absR) @ wg
-    dens_scale = cell_abs[:, 2 * G :] @ wg
+    wg = comp.weight
+    mass_scale = np.minimum(absL, absR) * wg  # (cells + 1, G)
+    dens_scale = cell_abs[:, :, 2] * wg
+    if shared:  # the cell's scale: over all its components
+        mass_scale = mass_scale.sum(axis=1, keepdims=True)
+        dens_scale = dens_scale.sum(axis=1, keepdims=True)
     mass_scale[n_cells] = dens_scale[n_cells] = np.inf
     # Per cell and checked quantity (L mass, R mass, density) and component: its scale if
-    # the cell uses that variant (inf otherwise); a piece takes the smaller of its two cells'.
-    cell_tol = np.empty((n_cells + 1, 3, G))
-    cell_tol[:, 0] = np.where(use_r, np.inf, mass_scale[:, None])
-    cell_tol[:, 1] = np.where(use_r, mass_scale[:, None], np.inf)
-    cell_tol[:, 2] = dens_scale[:, None]
-    piece_tol = np.minimum(cell_tol.take(plus, axis=0), cell_tol.take(minus, axis=0))  # (P,3,G)
-    piece_tol = np.maximum(atol, rtol * piece_tol.transpose(1, 2, 0).reshape(3 * G, P))
-    budget = max(_MAX_REFINED, 4 * pid.size)
-    acc = []
+    # the cell uses that variant (inf otherwise); a task takes the smaller of its two cells'.
+    cell_tol = np.empty((n_cells + 1, G, 3))
+    cell_tol[:, :, 0] = np.where(use_r, np.inf, mass_scale)
+    cell_tol[:, :, 1] = np.where(use_r, mass_scale, np.inf)
+    cell_tol[:, :, 2] = dens_scale
+    tol = np.minimum(cell_tol[tasks.plus, tasks.comp], cell_tol[tasks.minus, tasks.comp])
+    task_tol = np.maximum(atol, rtol * tol.T)  # (3, T)
+    budget = max(_MAX_REFINED, 4 * tid.size)
+    acc: list[tuple[IntArray, Array]] = []
     unconverged = 0
     for depth in range(_MAX_DEPTH + 1):
-        refine: list[Accepted] = []
-        intervals: list[tuple[Array, Array]] = []
-        for k, pg, ag, bg, vals, tail, nodes in evals:
+        refine: list[PanelEval] = []
+        for k, tg, ag, bg, vals, tail in evals:
+            w_ = wt[tg]
             if depth == 0 and len(evals) == 1:  # the weighted tails and floors from above
-                tw, ew = tail_w, eps_w
+                tw, ew = tail_w, floor
             else:
-                tw, ew = tail * wq, eps64 * vals[GREEN * G :] * wq
-            done = (tw <= np.maximum(piece_tol.take(pg, axis=1), ew)).all(axis=0)
+                tw = tail * w_
+                ew = np.maximum(eps64 * vals[GREEN:GREEN_ROWS] * w_, atol)
+            done = (tw <= np.maximum(task_tol.take(tg, axis=1), ew)).all(axis=0)
             if done.all():
-                acc.append(Accepted(k, pg, vals, nodes))
+                acc.append((tg, vals))
                 continue
             bad = ~done
-            acc.append(Accepted(k, pg[done], vals[:, done], (nodes[0][done], nodes[1][done])))
-            refine.append(Accepted(k, pg[bad], vals[:, bad], (nodes[0][bad], nodes[1][bad])))
-            intervals.append((ag[bad], bg[bad]))
+            acc.append((tg[done], vals[:, done]))
+            refine.append(PanelEval(k, tg[bad], ag[bad], bg[bad], vals[:, bad], tail[:, bad]))
         if not refine:
-            if depth == 0:  # nothing refined: the piece sums from above
-                return _collect(density_pieces, G, first, 0, piece_sums)
             break
-        if depth == _MAX_DEPTH or sum(2 * r.pid.size for r in refine) > budget:
+        if depth == _MAX_DEPTH or sum(2 * r.tid.size for r in refine) > budget:
             # Limits reached: keep these panels' values as they are, and say so.
-            unconverged = sum(r.pid.size for r in refine)
-            acc += refine
+            unconverged = sum(r.tid.size for r in refine)
+            acc += [(r.tid, r.vals) for r in refine]
             break
         evals = []
-        for r, (ag, bg) in zip(refine, intervals, strict=True):
-            mid = 0.5 * (ag + bg)
-            pg2 = np.concatenate((r.pid, r.pid))
-            a2, b2 = np.concatenate((ag, mid)), np.concatenate((mid, bg))
-            values = _panel_values(pieces, density_pieces, comp, domain, pg2, a2, b2, r.k)
-            evals.append(PanelEval(r.k, pg2, a2, b2, *values))
-    pid_acc = np.concatenate([x.pid for x in acc])
-    vals_acc = np.concatenate([x.vals for x in acc], axis=1)
-    return _collect(density_pieces, G, acc, unconverged, _sum_by_piece(pid_acc, vals_acc, P))
+        for r in refine:
+            mid = 0.5 * (r.a + r.b)
+            tg2 = np.concatenate((r.tid, r.tid))
+            evals.append(evaluate(r.k, tg2, np.concatenate((r.a, mid)), np.concatenate((mid, r.b))))
+    tid_acc = np.concatenate([x[0] for x in acc])
+    vals_acc = np.concatenate([x[1] for x in acc], axis=1)
+    return TaskIntegrals(
+        _sum_by_piece(tid_acc, vals_acc, T),
+        ride is not None,
+        origin is not None,
+        int(tid_acc.size),
+        unconverged,
+    )
+
+
+def _scatter_cells(tasks: Tasks, on_plus: Array, on_minus: Array, n_cells: int, G: int) -> Array:
+    """Per cell (and "no cell", index ``n_cells``) and component, the sum of its tasks'
+    ``on_plus`` ``(T, C)`` where it is the ``plus`` cell and of ``on_minus`` where it is the
+    ``minus`` one: ``(n_cells + 1, G, C)``."""
+    C = on_plus.shape[1]
+    cell = np.concatenate((tasks.plus, tasks.minus)) * G + np.concatenate((tasks.comp, tasks.comp))
+    flat = (cell[:, None] * C + np.arange(C)).ravel()
+    vals = np.concatenate((on_plus, on_minus)).ravel()
+    out = np.bincount(flat, weights=vals, minlength=(n_cells + 1) * G * C)
+    return out.reshape(n_cells + 1, G, C)
+
+
+def cell_sums(tasks: Tasks, values: Array, n_cells: int, G: int, sign: float) -> Array:
+    """Per cell and component, ``(n_cells, G, C)``: the sum of ``values`` ``(T, C)`` over the
+    tasks that add to the cell plus ``sign`` times the sum over those that subtract from it
+    (``sign = -1``: the cell's Green's-theorem integrals; ``+1``: its absolute sums)."""
+    return _scatter_cells(tasks, values, sign * values, n_cells, G)[:n_cells]
 
 
 def _smooth_panels(
-    pieces: Pieces, comp: Components, pid: IntArray, a: Array, b: Array
+    pieces: Pieces, tp: IntArray, lines: Array, tid: IntArray, a: Array, b: Array
 ) -> NDArray[np.bool_]:
-    """Panels over which every break-line coordinate ``e . q`` changes by at most
-    ``_SMOOTH_WIDTHS`` of its width (the chord's change widened by the sagitta) and an arc
-    turns by at most ``_SMOOTH_ANGLE``."""
-    E, om = comp.line_e, comp.line_om
-    kap = pieces.kappa[pid]
+    """Panels over which every break-line coordinate ``e . q`` of their task changes by at
+    most ``_SMOOTH_WIDTHS`` of its width (the chord's change widened by the sagitta) and an
+    arc turns by at most ``_SMOOTH_ANGLE``."""
+    pid = tp[tid]
+    fr = pieces.frame.take(pid, axis=0)
+    kap = fr[:, 6]
     ang = kap * (b - a)
-    if E.shape[0] == 0:
-        return ang <= _SMOOTH_ANGLE
-    t, n, q0 = pieces.t[pid], pieces.n[pid], pieces.q0[pid]
+    t, n, q0 = fr[:, 2:4], fr[:, 4:6], fr[:, 0:2]
     ends = []
     for s in (a, b):
         ks = kap * s
@@ -635,37 +702,12 @@ def _smooth_panels(
         A = s * np.divide(sk, ks, out=np.ones_like(ks), where=nz)
         B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
         ends.append(q0 + A[:, None] * t + B[:, None] * n)
-    chord = np.abs((ends[1] - ends[0]) @ E.T)  # (m, L)
+    ln = lines.take(tid, axis=0)  # (m, F, 4)
+    chord = np.abs(np.einsum("mk,mfk->mf", ends[1] - ends[0], ln[..., :2]))
     R = np.divide(1.0, kap, out=np.zeros_like(kap), where=kap > 0)
     sag = 2.0 * R * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2
     change = chord + 2.0 * sag[:, None]
-    return (ang <= _SMOOTH_ANGLE) & (change <= _SMOOTH_WIDTHS * om).all(axis=1)
-
-
-def _collect(
-    density_pieces: NDArray[np.bool_],
-    G: int,
-    acc: list[Accepted],
-    unconverged: int,
-    piece_sums: Array,
-) -> PieceIntegrals:
-    """The result from the accepted panels ``acc`` (``(k, piece, values, nodes)`` per rule)
-    and their sums by piece ``piece_sums`` ``(P, 11 G)``; keep the density nodes per rule."""
-    P = piece_sums.shape[0]
-    nodes = []
-    for _, pg, _, (q, fw) in acc:  # Accepted records
-        sel = density_pieces[pg]
-        if sel.all():
-            nodes.append((pg, q, fw))
-        elif sel.any():
-            nodes.append((pg[sel], q.compress(sel, axis=0), fw.compress(sel, axis=0)))
-    return PieceIntegrals(
-        green=piece_sums[:, : GREEN * G].reshape(P, GREEN, G),
-        green_abs=piece_sums[:, GREEN * G : (GREEN + 2) * G].reshape(P, 2, G),
-        nodes=nodes,
-        panels=sum(int(x.pid.size) for x in acc),
-        unconverged=unconverged,
-    )
+    return (ang <= _SMOOTH_ANGLE) & (change <= _SMOOTH_WIDTHS * ln[..., 3]).all(axis=1)
 
 
 def _sum_by_piece(pid: IntArray, values: Array, P: int) -> Array:
@@ -694,25 +736,26 @@ _RULES = {k: _rule(k) for k in (GL_NODES, GL_NODES // 2)}
 
 def _panel_values(
     pieces: Pieces,
-    density_pieces: NDArray[np.bool_],
+    tasks: Tasks,
     comp: Components,
+    ride: Components | None,
+    origin: Array | None,
     domain: Domain,
-    pid: IntArray,
+    tid: IntArray,
     a: Array,
     b: Array,
     k: int = GL_NODES,
-) -> tuple[Array, Array, tuple[Array, Array]]:
-    """``k``-node Gauss-Legendre values of panels ``(piece, a, b)``: ``(11 G, m)``, the
-    integrals in rows ``:8 G`` (variant, moment, component) and the absolute sums of the
-    checked quantities (L and R masses and densities per component) in rows ``8 G:``; the
-    error estimates ``(3 G, m)`` of the checked quantities; and the nodes ``(m, 2, k)``
-    (panel, coordinate, node) with the mixture density times the weight ``(m, k)``.
+) -> tuple[Array, Array]:
+    """``k``-node Gauss-Legendre values of panels ``(task, a, b)``: ``(rows, m)`` (the rows
+    of :class:`TaskIntegrals`), and the error estimates ``(ABS, m)`` of the checked
+    quantities (L and R masses, density).
 
     The nodes are laid out node-major, ``(k, m)``, so that the sums over each panel's nodes
     run over whole contiguous rows (:func:`_node_sum`)."""
     xg, wgl, tail_rows = _RULES[k]
-    m = pid.size
-    G = comp.size
+    m = tid.size
+    pid = tasks.piece.take(tid)
+    g = tasks.comp.take(tid)
     half = 0.5 * (b - a)
     s = 0.5 * (a + b) + half * xg[:, None]  # (k, m)
     # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
@@ -730,22 +773,38 @@ def _panel_values(
     qy = fr[:, 1] + A * fr[:, 3] + B * fr[:, 5]
     ty = (1.0 - 2.0 * sh * sh) * fr[:, 3] + sk * fr[:, 5]  # cos = 1 - 2 sin^2
     w = half * wgl[:, None]  # (k, m)
-    V, f = green_values(qx.ravel(), qy.ravel(), comp, domain, weight=(w * ty).ravel())
-    vals = np.empty((GREEN_ROWS * G, m))
-    vals[: GREEN * G] = _node_sum(V.reshape(GREEN * G, k, m))
-    chk = np.empty((3, G, k * m))
+    wty = w * ty
+    V, f = green_values(qx, qy, comp, g, domain, weight=wty)
+    nrow = GREEN_ROWS + (_RIDE if ride is not None else 0) + (JAC if origin is not None else 0)
+    vals = np.empty((nrow, m))
+    vals[:GREEN] = _node_sum(V)
+    chk = np.empty((ABS, k, m))
     chk[0] = V[0]
     chk[1] = V[4]
-    np.multiply(f, (w * density_pieces[pid]).ravel(), out=chk[2])
-    chk = chk.reshape(3 * G, k, m)
-    vals[GREEN * G :] = _node_sum(np.abs(chk))
-    coef = np.abs(tail_rows @ chk)  # (3G, 2, m); includes w_m and the half length
+    np.multiply(f, w * tasks.density[tid], out=chk[2])
+    vals[GREEN:GREEN_ROWS] = _node_sum(np.abs(chk))
+    coef = np.abs(tail_rows @ chk)  # (ABS, 2, m); includes w_m and the half length
     tail = 2.0 * (coef[:, 0] + coef[:, 1])
-    q = np.empty((m, 2, k))
-    q[:, 0] = qx.T
-    q[:, 1] = qy.T
-    fw = ((comp.weight @ f).reshape(k, m) * w).T
-    return vals, tail, (q, fw)
+    row = GREEN_ROWS
+    if ride is not None:
+        V2, _ = green_values(qx, qy, ride, g, domain, weight=wty)
+        vals[row : row + GREEN] = _node_sum(V2)
+        vals[row + GREEN : row + _RIDE] = _node_sum(np.abs(V2[::4]))
+        row += _RIDE
+    if origin is not None:
+        fw = chk[2] * comp.weight[g]  # w_g f ds on the density tasks, 0 elsewhere
+        o = origin.take(pid, axis=0)
+        dx = qx - o[:, 0]
+        dy = qy - o[:, 1]
+        mom = np.empty((JAC, k, m))
+        mom[0] = fw
+        np.multiply(fw, dx, out=mom[1])
+        np.multiply(fw, dy, out=mom[2])
+        np.multiply(mom[1], dx, out=mom[3])
+        np.multiply(mom[1], dy, out=mom[4])
+        np.multiply(mom[2], dy, out=mom[5])
+        vals[row:] = _node_sum(mom)
+    return vals, tail
 
 
 def _node_sum(v: Array) -> Array:
