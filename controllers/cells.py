@@ -309,6 +309,8 @@ class CellGeometry:
     fell_back: bool
     candidate_pairs: int
     neighbors: frozenset[tuple[int, int]]
+    #: The candidates, when built for reuse (``warm``; :func:`geometry_of_valid`).
+    candidates: Candidates | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_robots(self) -> int:
@@ -468,10 +470,24 @@ def cell_geometry(
     return geometry_of_valid(p, w, d, prune)
 
 
-def geometry_of_valid(p: Array, w: Array, d: Domain, prune: bool | None = None) -> CellGeometry:
-    """:func:`cell_geometry` for inputs already checked by :func:`validate_inputs`."""
+def geometry_of_valid(
+    p: Array,
+    w: Array,
+    d: Domain,
+    prune: bool | None = None,
+    warm: CellGeometry | bool = False,
+) -> CellGeometry:
+    """:func:`cell_geometry` for inputs already checked by :func:`validate_inputs`.
+
+    ``warm``: the previous call's cells (or ``True`` on the first call): their candidates
+    are reused while they provably cover these positions, and built anew with slack
+    otherwise (module docstring, "Warm start"); the result is the same cells either way.
+    """
     use_prune = p.shape[0] >= PRUNE_MIN_ROBOTS if prune is None else bool(prune)
-    geo = _build(p, w, d, use_prune)
+    reuse: Candidates | bool | None = warm.candidates if isinstance(warm, CellGeometry) else warm
+    if isinstance(warm, CellGeometry) and reuse is None:
+        reuse = True
+    geo = _build(p, w, d, use_prune, reuse)
     if use_prune and not _passes(geo):
         geo = all_pairs_geometry(p, w, d)
     return geo
@@ -514,6 +530,8 @@ def _passes(geo: CellGeometry) -> bool:
 #: Coarse blocks per robot, and the number of 2x2 refinements of every block.
 _COARSE_PER_ROBOT = 1.0 / 8.0
 _REFINE_LEVELS = 3
+#: Slack of warm-startable candidates, as a fraction of the finest blocks' shorter side.
+WARM_SLACK = 0.5
 
 
 class _Blocks(NamedTuple):
@@ -577,11 +595,22 @@ def _one_block(n: int, d: Domain, p: Array, w: Array) -> _Blocks:
 
 
 def _members(
-    p: Array, w: Array, x0: Array, y0: Array, hx: float, hy: float, pool: IntArray
+    p: Array,
+    w: Array,
+    x0: Array,
+    y0: Array,
+    hx: float,
+    hy: float,
+    pool: IntArray,
+    slack: float = 0.0,
 ) -> IntArray:
     """Members ``M_B`` (module docstring) of blocks with lower-left corners ``(x0, y0)``,
     looked for among ``pool`` ``(nb, C)`` (-1 padded).  Every robot not in the pool is
-    known not to be a member, and the pool's bound ``U_B`` is a valid upper bound on ``Psi``."""
+    known not to be a member, and the pool's bound ``U_B`` is a valid upper bound on ``Psi``.
+
+    With ``slack`` ``Delta > 0``: the members of the blocks for every placement of the robots
+    within ``Delta`` of ``p`` (a superset of ``M_B``; see "Warm start" in the module
+    docstring): ``max(mindist - Delta, 0)^2 / w_i^2 <= min_k (maxdist + Delta)^2 / w_k^2``."""
     valid = pool >= 0
     k = np.where(valid, pool, 0)
     inv = 1.0 / (w * w)
@@ -594,8 +623,14 @@ def _members(
     fx = np.maximum(np.abs(dxl), np.abs(dxh))
     fy = np.maximum(np.abs(dyl), np.abs(dyh))
     ik = inv[k]
-    near = (nx * nx + ny * ny) * ik
-    far = np.where(valid, (fx * fx + fy * fy) * ik, np.inf)
+    if slack > 0.0:
+        nd = np.maximum(np.hypot(nx, ny) - slack, 0.0)
+        fd = np.hypot(fx, fy) + slack
+        near = nd * nd * ik
+        far = np.where(valid, fd * fd * ik, np.inf)
+    else:
+        near = (nx * nx + ny * ny) * ik
+        far = np.where(valid, (fx * fx + fy * fy) * ik, np.inf)
     bound = far.min(axis=1, keepdims=True) * (1.0 + _PRUNE_SLACK)
     mem = valid & (near <= bound)
     width = int(mem.sum(axis=1).max(initial=0))
@@ -605,28 +640,69 @@ def _members(
     return out
 
 
-def _make_blocks(p: Array, w: Array, d: Domain) -> _Blocks:
+def _coarse_grid(n: int, d: Domain) -> tuple[int, int]:
+    """Blocks of the coarse grid along x and y (``_COARSE_PER_ROBOT`` blocks per robot)."""
+    lx, ly = d[1] - d[0], d[3] - d[2]
+    h = np.sqrt(lx * ly / max(1.0, n * _COARSE_PER_ROBOT))
+    return max(1, int(np.ceil(lx / h))), max(1, int(np.ceil(ly / h)))
+
+
+def warm_slack(n: int, d: Domain) -> float:
+    """The slack ``Delta`` of warm-startable candidates (module docstring, "Warm start"):
+    ``WARM_SLACK`` of the finest blocks' shorter side."""
+    nbx, nby = _coarse_grid(n, d)
+    scale = 2.0**_REFINE_LEVELS
+    return WARM_SLACK * min((d[1] - d[0]) / (nbx * scale), (d[3] - d[2]) / (nby * scale))
+
+
+def _make_blocks(p: Array, w: Array, d: Domain, slack: float = 0.0) -> _Blocks:
     """Hierarchical block cover: a coarse grid whose members are found among all robots,
     then ``_REFINE_LEVELS`` 2x2 refinements, each child's members found among its parent's
-    (exact: a child's members are members of its parent, see the module docstring)."""
+    (exact: a child's members are members of its parent, see the module docstring; with
+    ``slack``, the members for every placement of the robots within ``slack`` of ``p``)."""
     xmin, xmax, ymin, ymax = d
     n = p.shape[0]
-    lx, ly = xmax - xmin, ymax - ymin
-    h = np.sqrt(lx * ly / max(1.0, n * _COARSE_PER_ROBOT))
-    nbx, nby = max(1, int(np.ceil(lx / h))), max(1, int(np.ceil(ly / h)))
-    hx, hy = lx / nbx, ly / nby
+    nbx, nby = _coarse_grid(n, d)
+    hx, hy = (xmax - xmin) / nbx, (ymax - ymin) / nby
     b = np.arange(nbx * nby)
     pool = np.broadcast_to(np.arange(n), (b.size, n))
-    cand = _members(p, w, xmin + hx * (b % nbx), ymin + hy * (b // nbx), hx, hy, pool)
+    x0, y0 = xmin + hx * (b % nbx), ymin + hy * (b // nbx)
+    cand = _members(p, w, x0, y0, hx, hy, pool, slack)
     for _ in range(_REFINE_LEVELS):
         nbx2, nby2 = 2 * nbx, 2 * nby
         hx, hy = 0.5 * hx, 0.5 * hy
         b = np.arange(nbx2 * nby2)
         ix, iy = b % nbx2, b // nbx2
         parent = (iy // 2) * nbx + ix // 2
-        cand = _members(p, w, xmin + hx * ix, ymin + hy * iy, hx, hy, cand[parent])
+        cand = _members(p, w, xmin + hx * ix, ymin + hy * iy, hx, hy, cand[parent], slack)
         nbx, nby = nbx2, nby2
     return _blocks(nbx, nby, hx, hy, cand, p, w)
+
+
+class Candidates(NamedTuple):
+    """Candidate structure of a pruned cell construction, reusable by the next one while
+    every robot stays within ``slack`` of ``anchor`` (module docstring, "Warm start"):
+    the finest blocks' pools (their members for every placement of the robots within
+    ``slack`` of ``anchor``), the exact members, candidate pairs ``(I, J)`` and each pair's
+    cutting robots found from them."""
+
+    pool: _Blocks
+    cand: IntArray
+    I: IntArray
+    J: IntArray
+    klist: IntArray
+    anchor: Array  # (N, 2) the positions the pools were computed for
+    weights: Array
+    domain: Domain
+    slack: float
+
+    def covers(self, p: Array, w: Array, d: Domain) -> bool:
+        """Whether these candidates are complete for robots at ``p`` with weights ``w``
+        in ``d``: the same team and arena, and every robot within ``slack`` of its anchor."""
+        if p.shape != self.anchor.shape or d != self.domain or not np.array_equal(w, self.weights):
+            return False
+        moved = p - self.anchor
+        return bool((np.einsum("ij,ij->i", moved, moved) <= self.slack * self.slack).all())
 
 
 def _block_of(blocks: _Blocks, q: Array, d: Domain) -> IntArray:
@@ -658,6 +734,16 @@ def _pairs_all(n: int) -> tuple[IntArray, IntArray, IntArray]:
     return I, J, K
 
 
+def _unique_rows(a: IntArray) -> IntArray:
+    """The distinct rows of ``a`` (in lexicographic order)."""
+    if a.shape[0] < 2:
+        return a
+    s = a[np.lexsort(a.T[::-1])]
+    keep = np.ones(s.shape[0], dtype=bool)
+    keep[1:] = (s[1:] != s[:-1]).any(axis=1)
+    return s[keep]
+
+
 def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     """Candidate pairs (members of a common block) and, per pair, the robots sharing a block
     with both (the only ones whose ties can end the pair's shared boundary)."""
@@ -665,6 +751,7 @@ def _pairs_from_blocks(n: int, cand: IntArray) -> tuple[IntArray, IntArray, IntA
     if c < 2:
         e = np.zeros(0, dtype=np.int64)
         return e, e, np.zeros((0, 0), dtype=np.int64)
+    cand = _unique_rows(cand)  # neighbouring blocks often share their member list
     ia, ib = _combinations(c, 2)
     A, B = cand[:, ia], cand[:, ib]
     ok = B >= 0  # rows are ascending with -1 padding last, so A >= 0 too
@@ -731,10 +818,36 @@ def _tie_coefficients(
     return a2, bx, by, c0
 
 
-def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
+def _build(
+    p: Array, w: Array, d: Domain, prune: bool, warm: Candidates | bool | None = None
+) -> CellGeometry:
+    """The cells from pruned candidates (``prune``) or all pairs; ``warm`` (pruned only):
+    reuse these candidates when they cover ``p`` (:meth:`Candidates.covers`), else build
+    new ones with slack so that the next call can (``True``: build them with slack)."""
     n = p.shape[0]
     xmin, xmax, ymin, ymax = d
-    if prune:
+    candidates = None
+    if prune and warm:
+        if isinstance(warm, Candidates) and warm.covers(p, w, d):
+            pool = warm.pool
+        else:
+            pool = _make_blocks(p, w, d, warm_slack(n, d))
+            warm = None
+        # The exact members from the pools: the same lists as _make_blocks(p, w, d) (the
+        # robot attaining U_B is a member, so it is in the pool), at one level's cost.
+        nb = pool.cand.shape[0]
+        b = np.arange(nb)
+        x0, y0 = xmin + pool.hx * (b % pool.nbx), ymin + pool.hy * (b // pool.nbx)
+        cand = _members(p, w, x0, y0, pool.hx, pool.hy, pool.cand)
+        blocks = _blocks(pool.nbx, pool.nby, pool.hx, pool.hy, cand, p, w)
+        if isinstance(warm, Candidates) and np.array_equal(cand, warm.cand):
+            I, J, klist = warm.I, warm.J, warm.klist  # the same members: the same pairs
+        else:
+            I, J, klist = _pairs_from_blocks(n, cand)
+        anchor = warm.anchor if isinstance(warm, Candidates) else p.copy()
+        slack = warm_slack(n, d)
+        candidates = Candidates(pool, cand, I, J, klist, anchor, w.copy(), d, slack)
+    elif prune:
         blocks = _make_blocks(p, w, d)
         I, J, klist = _pairs_from_blocks(n, blocks.cand)
     else:
@@ -794,6 +907,7 @@ def _build(p: Array, w: Array, d: Domain, prune: bool) -> CellGeometry:
         fell_back=False,
         candidate_pairs=int(npairs),
         neighbors=nb_pairs,
+        candidates=candidates,
     )
 
 

@@ -96,6 +96,7 @@ def coverage_state(
     mass_floor: float = DEFAULT_MASS_FLOOR,
     jacobian: bool = True,
     previous: Density | None = None,
+    warm_start: CellGeometry | bool = False,
 ) -> CoverageState:
     """Coverage state of robots at ``positions`` with weights ``f_pc(r_i)``.
 
@@ -119,6 +120,10 @@ def coverage_state(
             same cell construction and, for many components, the same panels
             (:mod:`controllers.coverage_exact`).  With ``method="exact"`` it must be a
             GaussianMixture.
+        warm_start: ``method="exact"``: the previous call's ``geometry`` (or ``True`` on the
+            first of a sequence of calls): the cells' candidate neighbours are reused while
+            they provably cover the robots' new positions (:mod:`controllers.cells`, "Warm
+            start"), with the same cells as a fresh construction (ignored by ``"grid"``).
 
     Raises:
         ValueError: bad shapes or values, naming the field; in particular two robots
@@ -160,7 +165,9 @@ def coverage_state(
                 "previous must be a GaussianMixture for method='exact', got "
                 f"{type(previous).__name__}"
             )
-        ex = exact_coverage(p, w, d, density, float(mass_floor), jacobian, previous=previous)
+        ex = exact_coverage(
+            p, w, d, density, float(mass_floor), jacobian, previous=previous, warm=warm_start
+        )
         return _finite(
             CoverageState(
                 masses=ex.masses,

@@ -108,15 +108,18 @@ def exact_coverage(
     jacobian: bool,
     geometry: CellGeometry | None = None,
     previous: GaussianMixture | None = None,
+    warm: CellGeometry | bool = False,
 ) -> ExactResult:
     """Coverage quantities on the exact cells (inputs already validated); with ``previous``,
-    also the centroids of the same cells under that density (for dc/dt (38)).
+    also the centroids of the same cells under that density (for dc/dt (38)); ``warm``: the
+    previous call's cells, whose candidates are reused where they provably still hold
+    (:func:`controllers.cells.geometry_of_valid`).
 
     The masses are checked (module docstring); on failure with pruned candidates the cells
     are recomputed from all pairs, and if the check still fails
     :class:`CoverageNumericsError` is raised.
     """
-    geo = geometry_of_valid(p, w, d) if geometry is None else geometry
+    geo = geometry_of_valid(p, w, d, warm=warm) if geometry is None else geometry
     comp = components(mixture, d)
     out = _on_cells(p, w, d, mixture, comp, geo, mass_floor, jacobian, previous)
     if isinstance(out, str) and geo.pruned:

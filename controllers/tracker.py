@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from controllers.cells import CellGeometry
 from controllers.config import ControllerConfig, Scenario, ZoneConfig
 from controllers.coverage import CoverageState, coverage_state
 from controllers.density import GaussianMixture
@@ -130,6 +131,8 @@ class CoverageTracker:
         self.use_centroid_rate = bool(settings.centroid_rate)
         self._previous_density: GaussianMixture | None = None
         self._previous_active: tuple[int, ...] = ()
+        self._geometry: CellGeometry | None = None
+        self._geometry_active: tuple[int, ...] = ()
         self._holonomic = np.array([d == HOLONOMIC for d in self.drives])
 
     @classmethod
@@ -211,10 +214,13 @@ class CoverageTracker:
         """Coverage of the active robots, reported for the whole team (inactive robots: no
         mass, centroid at their own point, zero Jacobian blocks); and the active robots'
         centroids under ``previous`` on the same cells (for dc/dt (38)), if given."""
+        # The previous step's cells warm-start this step's while the same robots take part.
+        same = self._geometry is not None and self._geometry_active == tuple(active)
         cov = coverage_state(
             points, self.weights[active], self.domain, density, previous=previous,
-            **self.coverage_kwargs,
+            warm_start=self._geometry if same else True, **self.coverage_kwargs,
         )  # fmt: skip
+        self._geometry, self._geometry_active = cov.geometry, tuple(active)
         before = cov.previous_centroids
         if active.size == self.n_robots:
             return cov, before

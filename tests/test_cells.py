@@ -235,3 +235,74 @@ def test_tiny_disk_cell_far_from_the_origin(gap, prune):
     r = 0.4583 * 3.8568 * gap / (3.8568**2 - 0.4583**2)
     assert math.isclose(pieces[0].radius, r, rel_tol=1e-8)
     assert math.isclose(geo.areas[20], math.pi * r * r, rel_tol=1e-6)
+
+
+# --------------------------------------------------------------------------- warm start
+
+GEOMETRY_FIELDS = ("arc_inner", "arc_outer", "arc_q0", "arc_t", "arc_n", "arc_kappa", "arc_s")
+GEOMETRY_FIELDS += ("arc_start", "arc_end", "edge_owner", "edge_side", "edge_start", "edge_end")
+
+
+def members_of(blocks) -> list[set[int]]:
+    return [set(row[row >= 0].tolist()) for row in blocks.cand]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(robot_sets(nmin=cells.PRUNE_MIN_ROBOTS, nmax=40), st.integers(0, 2**31))
+def test_slack_pools_hold_the_members_of_every_placement_within_the_slack(robots, seed):
+    """The warm start's lemma (module docstring): members found with slack Delta contain the
+    exact members after every robot moves by up to Delta (here: to the slack's edge, in
+    random directions, which is where a pool is tightest)."""
+    p, w = robots
+    slack = cells.warm_slack(p.shape[0], D)
+    pools = members_of(cells._make_blocks(p, w, D, slack))
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        angle = rng.uniform(0, 2 * np.pi, p.shape[0])
+        moved = p + slack * rng.uniform(0.5, 1.0, (p.shape[0], 1)) * np.column_stack(
+            (np.cos(angle), np.sin(angle))
+        )
+        exact = members_of(cells._make_blocks(moved, w, D))
+        assert all(e <= pool for e, pool in zip(exact, pools, strict=True))
+
+
+def test_warm_started_cells_are_the_cold_cells_and_rebuild_beyond_the_slack():
+    """A random walk of 40 robots: every step's warm-started cells are the cells of a fresh
+    construction, array for array; the pools are reused while every robot stays within the
+    slack of where they were built, and built anew (a 'topology change' the warm start cannot
+    prove away) once one robot jumps beyond it."""
+    rng = np.random.default_rng(5)
+    n = 40
+    p = rng.uniform((XMIN + 0.1, YMIN + 0.1), (XMAX - 0.1, YMAX - 0.1), (n, 2))
+    w = rng.uniform(3.0, 9.0, n)
+    slack = cells.warm_slack(n, D)
+    geo = cell_geometry(p, w, D)
+    warm = cells.geometry_of_valid(*cells.validate_inputs(p, w, D), warm=True)
+    anchors, placed = [], []
+    for step in range(12):
+        p = p + rng.normal(0.0, 0.15 * slack, p.shape)
+        if step == 8:
+            p[3] += 3.0 * slack  # beyond the slack: the pools must be rebuilt
+        warm = cells.geometry_of_valid(*cells.validate_inputs(p, w, D), warm=warm)
+        geo = cell_geometry(p, w, D)
+        assert warm.candidates is not None and not warm.fell_back
+        for f in GEOMETRY_FIELDS:
+            np.testing.assert_array_equal(getattr(warm, f), getattr(geo, f), err_msg=f)
+        assert warm.neighbors == geo.neighbors
+        anchors.append(warm.candidates.anchor)
+        placed.append(p)
+    assert anchors[1] is anchors[0]  # reused while within the slack
+    assert anchors[8] is not anchors[7]  # rebuilt after the jump, where the robots were then
+    np.testing.assert_array_equal(anchors[8], placed[8])
+
+
+def test_warm_start_needs_the_same_team_and_arena():
+    rng = np.random.default_rng(2)
+    p = rng.uniform((XMIN, YMIN), (XMAX, YMAX), (20, 2))
+    w = rng.uniform(3.0, 9.0, 20)
+    warm = cells.geometry_of_valid(*cells.validate_inputs(p, w, D), warm=True)
+    cand = warm.candidates
+    assert cand.covers(p, w, D)
+    assert not cand.covers(p, w * 1.01, D)  # other weights
+    assert not cand.covers(p[:-1], w[:-1], D)  # another team
+    assert not cand.covers(p, w, (-1.7, 1.6, -1.0, 1.0))  # another arena

@@ -263,8 +263,8 @@ def _drop_one_piece(monkeypatch, k: int = 0) -> None:
     """Make the cell construction lose its k-th shared piece (a broken geometry)."""
     original = cells._build
 
-    def lossy(p, w, d, prune):
-        geo = original(p, w, d, prune)
+    def lossy(p, w, d, prune, *warm):
+        geo = original(p, w, d, prune, *warm)
         keep = np.arange(geo.arc_inner.size) != k
         fields = ("arc_inner", "arc_outer", "arc_q0", "arc_t", "arc_n", "arc_kappa", "arc_s")
         fields += ("arc_start", "arc_end")
