@@ -1,7 +1,16 @@
-"""Plot bench/step.py's JSON: the controller step against the team size, log-log, with the
-Robotarium's 33 ms control period and the rps certificate (the anchor) alone.
+"""Draw and tabulate bench/step.py's JSON: the controller step against the team size.
 
-    python bench/step.py > step.json && python bench/plot_step.py step.json docs/step_scaling.png
+Interface (what docs/regenerate.py calls)::
+
+    python bench/step.py --json-out step.json
+    python bench/plot_step.py step.json docs/step_scaling.png > table.md
+
+``plot_step.py JSON PNG`` writes the figure (log-log: step median and p95 and the coverage
+median per target count, the Robotarium's 33 ms control period, and the rps certificate
+alone, the bench's anchor) and prints the README's scaling table as Markdown on stdout
+(one row per (N, targets), times in ms, as bench/step.py measured them); ``--no-figure``
+prints the table only.  The same two things are importable: :func:`draw` and
+:func:`markdown_table` take the JSON's ``results`` rows.
 """
 
 from __future__ import annotations
@@ -18,14 +27,37 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 PERIOD_MS = 33.0
+COLUMNS = (
+    ("N", "n"),
+    ("targets", "targets"),
+    ("step median", "step_median_ms"),
+    ("step p95", "step_p95_ms"),
+    ("Kalman", "kalman_median_ms"),
+    ("coverage", "coverage_median_ms"),
+    ("QP", "qp_median_ms"),
+    ("rps certificate (anchor)", "anchor_median_ms"),
+)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("json", type=Path, help="bench/step.py's output")
-    parser.add_argument("png", type=Path, help="the figure to write")
-    args = parser.parse_args(argv)
-    rows = json.loads(args.json.read_text())["results"]
+def _cell(value: object) -> str:
+    if value is None:
+        return "not timed"
+    if isinstance(value, int):
+        return str(value)
+    v = float(value)  # type: ignore[arg-type]
+    return f"{v:.2f}" if v < 10 else f"{v:.1f}"
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The README's scaling table: one row per (N, targets), sorted, times in ms."""
+    lines = ["| " + " | ".join(h for h, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in sorted(rows, key=lambda r: (r["n"], r["targets"])):
+        lines.append("| " + " | ".join(_cell(r[k]) for _, k in COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def draw(rows: list[dict], png: Path) -> None:
+    """The log-log figure of the module docstring, written to ``png``."""
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=150)
     markers = {2: "o", 10: "s"}
     for m in sorted({r["targets"] for r in rows}):
@@ -38,20 +70,22 @@ def main(argv: list[str] | None = None) -> int:
         )
         ax.plot(n, [r["coverage_median_ms"] for r in sel], "--" + mk, alpha=0.6, lw=0.8,
                 label=f"coverage (16)-(38) median, {m} targets")  # fmt: skip
+    first = min(r["targets"] for r in rows)
     anchor = sorted(
         {
             (r["n"], r["anchor_median_ms"])
             for r in rows
-            if r["targets"] == rows[0]["targets"] and r["anchor_median_ms"] is not None
+            if r["targets"] == first and r["anchor_median_ms"] is not None
         }
     )
-    ax.plot([a[0] for a in anchor], [a[1] for a in anchor], "k-x", lw=1,
-            label="rps barrier certificate alone (anchor)")  # fmt: skip
+    if anchor:
+        ax.plot([a[0] for a in anchor], [a[1] for a in anchor], "k-x", lw=1,
+                label="rps barrier certificate alone (anchor)")  # fmt: skip
     ax.axhline(PERIOD_MS, color="r", lw=1)
-    ax.text(ax.get_xlim()[0] * 1.1 if ax.get_xlim()[0] > 0 else 5, PERIOD_MS * 1.08,
-            "33 ms: one Robotarium period", color="r", fontsize=8)  # fmt: skip
     ax.set_xscale("log")
     ax.set_yscale("log")
+    x0 = min(r["n"] for r in rows)
+    ax.text(x0, PERIOD_MS * 1.08, "33 ms: one Robotarium period", color="r", fontsize=8)
     ax.set_xlabel("robots N")
     ax.set_ylabel("time per control step (ms)")
     ax.set_title("CoverageTracker.step in closed loop on the swarm scenarios (bench/step.py)",
@@ -59,9 +93,26 @@ def main(argv: list[str] | None = None) -> int:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    args.png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.png)
-    print(f"wrote {args.png}")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("json", type=Path, help="bench/step.py's output (--json-out)")
+    parser.add_argument("png", type=Path, nargs="?", default=Path("docs/step_scaling.png"),
+                        help="the figure to write (default docs/step_scaling.png)")  # fmt: skip
+    parser.add_argument("--no-figure", action="store_true", help="print the table only")
+    args = parser.parse_args(argv)
+    rows = json.loads(args.json.read_text())["results"]
+    if not rows:
+        print(f"{args.json}: no results", file=sys.stderr)
+        return 1
+    if not args.no_figure:
+        draw(rows, args.png)
+        print(f"wrote {args.png}", file=sys.stderr)
+    print(markdown_table(rows))
     return 0
 
 

@@ -19,13 +19,18 @@ builds a dense 124,750 x 1000 constraint matrix (over 3 GB with cvxopt's copies)
 
 Prints one JSON object on stdout, ``{"results": [{"n", "targets", "step_median_ms",
 "step_p95_ms", "kalman_median_ms", "coverage_median_ms", "qp_median_ms", "anchor_median_ms",
-...}, ...]}``; progress on stderr.
+...}, ...], "load": [...], ...}``; progress on stderr.  ``--json-out PATH`` also writes it to
+PATH (what ``bench/plot_step.py PATH docs/step_scaling.png`` draws and tabulates)::
+
+    python bench/step.py --json-out step.json
+    python bench/plot_step.py step.json docs/step_scaling.png > table.md
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -159,9 +164,11 @@ def main(argv: list[str] | None = None) -> int:
         "--anchor-calls", type=int, default=20, help="anchor calls at N <= 100 (fewer beyond)"
     )
     parser.add_argument("--anchor-max-n", type=int, default=200, help="no anchor above this N")
+    parser.add_argument("--json-out", type=Path, help="also write the JSON object to this file")
     args = parser.parse_args(argv)
     results = []
     started = time.perf_counter()
+    load_before = os.getloadavg()
     for n in (int(s) for s in args.sizes.split(",")):
         for m in (int(s) for s in args.targets.split(",")):
             calls = args.anchor_calls if n <= 100 else max(2, args.anchor_calls * 100 // (n * 4))
@@ -178,7 +185,18 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-    print(json.dumps({"results": results}, indent=1))
+    out = {
+        "results": results,
+        "load_before": list(load_before),
+        "load_after": list(os.getloadavg()),
+        "seconds": round(time.perf_counter() - started, 1),
+        "date": time.strftime("%Y-%m-%d"),
+    }
+    text = json.dumps(out, indent=1)
+    print(text)
+    if args.json_out is not None:
+        args.json_out.parent.mkdir(parents=True, exist_ok=True)
+        args.json_out.write_text(text + "\n")
     return 0
 
 

@@ -15,8 +15,9 @@ Jacobian rows (35)-(36) by less than rounding.  :func:`needed_components` proves
   its covariance), so ``U_ig = w_g Phi(-d(mu_g, B_i) / sigma_max,g)``; likewise its density
   on the cell's boundary is at most ``w_g N_g,max exp(-d^2 / (2 sigma_max^2))``;
 * a **lower bound** on the cell's mass: the disk of radius ``rho_i = min_j |p_i - p_j| w_i /
-  (w_i + w_j)`` around the robot lies inside its cell (a boundary point q has ``|q - p_j| /
-  w_j = |q - p_i| / w_i`` and ``|q - p_j| >= |p_i - p_j| - |q - p_i|``); for a robot inside
+  (w_i + w_j)``, ``j`` over the cell's neighbours, around the robot lies inside its cell (a
+  boundary point q has ``|q - p_j| / w_j = |q - p_i| / w_i`` and ``|q - p_j| >= |p_i - p_j| -
+  |q - p_i|``; :func:`_inscribed_radii` says why the neighbours suffice); for a robot inside
   the arena the quarter of it of radius ``min(rho_i, W/2, H/2)`` facing the arena's centre
   lies in the arena, and every component's density there is at least its value at
   Mahalanobis distance ``|p_i - mu_g|_M + rho / sigma_min,g``: ``L_i = max_g (area x
@@ -70,23 +71,47 @@ def _cell_boxes(geo: CellGeometry, n: int) -> tuple[Array, Array, Array, NDArray
     """Per cell: box corners ``(n, 2)`` each, perimeter ``(n,)`` (sum of its pieces' lengths,
     arcs by parameter length) and whether it has any piece."""
     xmin, xmax, ymin, ymax = geo.domain
-    lo = np.full((n, 2), np.inf)
-    hi = np.full((n, 2), -np.inf)
-    perimeter = np.zeros(n)
     alo, ahi = _arc_boxes(geo)
     alen = np.abs(geo.arc_s[:, 1] - geo.arc_s[:, 0])
-    for cells in (geo.arc_inner, geo.arc_outer):
-        np.minimum.at(lo, cells, alo)
-        np.maximum.at(hi, cells, ahi)
-        np.add.at(perimeter, cells, alen)
     e0, e1 = geo.edge_start, geo.edge_end
-    np.minimum.at(lo, geo.edge_owner, np.minimum(e0, e1))
-    np.maximum.at(hi, geo.edge_owner, np.maximum(e0, e1))
-    np.add.at(perimeter, geo.edge_owner, np.linalg.norm(e1 - e0, axis=1))
+    # Every piece once per cell it bounds: (cell, box lo, box hi, length), reduced by cell.
+    cells = np.concatenate((geo.arc_inner, geo.arc_outer, geo.edge_owner))
+    plo = np.concatenate((alo, alo, np.minimum(e0, e1)))
+    phi = np.concatenate((ahi, ahi, np.maximum(e0, e1)))
+    plen = np.concatenate((alen, alen, np.linalg.norm(e1 - e0, axis=1)))
+    lo = np.full((n, 2), np.inf)
+    hi = np.full((n, 2), -np.inf)
+    if cells.size:
+        order = np.argsort(cells, kind="stable")
+        c = cells[order]
+        start = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
+        owner = c[start]
+        lo[owner] = np.minimum.reduceat(plo[order], start, axis=0)
+        hi[owner] = np.maximum.reduceat(phi[order], start, axis=0)
+    perimeter = np.bincount(cells, weights=plen, minlength=n)
     has = np.isfinite(lo).all(axis=1)
     lo = np.clip(lo, [xmin, ymin], [xmax, ymax])
     hi = np.clip(hi, [xmin, ymin], [xmax, ymax])
     return lo, hi, perimeter, has
+
+
+def _inscribed_radii(p: Array, w: Array, geo: CellGeometry) -> Array:
+    """``rho_i = min_j |p_i - p_j| w_i / (w_i + w_j)`` over the robots ``j`` whose cells share
+    a piece with cell ``i`` (``inf`` for a cell without one): the disk of that radius around
+    ``p_i`` lies in cell i (module docstring).  The cell's neighbours suffice: the disk lies
+    where i weighs no more than any neighbour (``|q - p_j| >= |p_i - p_j| - |q - p_i|``); if
+    some other robot owned part of the disk (an open set of positive area, apart from the
+    cell's part around ``p_i``), the boundary between the two parts inside the disk would be
+    made of pieces of cell i's boundary of positive length, each shared with a neighbour
+    that then weighs less than i beyond it -- inside the disk, a contradiction.  (The arena's
+    edges are kept clear by the quarter disk.)"""
+    a, b = geo.arc_inner, geo.arc_outer
+    rho = np.full(p.shape[0], np.inf)
+    if a.size:
+        gap = p[a] - p[b]
+        d = np.hypot(gap[:, 0], gap[:, 1]) / (w[a] + w[b])
+        np.minimum.at(rho, np.concatenate((a, b)), np.concatenate((d * w[a], d * w[b])))
+    return rho
 
 
 def needed_components(
@@ -116,12 +141,7 @@ def needed_components(
     diag = np.linalg.norm(hi - lo, axis=1)
     # lower bound on each cell's mass: the quarter disk around its robot
     xmin, xmax, ymin, ymax = geo.domain
-    diff = p[:, None, :] - p[None, :, :]
-    d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-    ratio = w[:, None] / (w[:, None] + w[None, :])
-    np.fill_diagonal(d, np.inf)
-    rho = np.min(d * ratio, axis=1) if n > 1 else np.full(n, np.inf)
-    rho = np.minimum(rho, min(xmax - xmin, ymax - ymin) / 2.0)
+    rho = np.minimum(_inscribed_radii(p, w, geo), min(xmax - xmin, ymax - ymin) / 2.0)
     inside = (p[:, 0] >= xmin) & (p[:, 0] <= xmax) & (p[:, 1] >= ymin) & (p[:, 1] <= ymax)
     Sinv = np.linalg.inv(S)
     dm = p[:, None, :] - mu[None]
