@@ -176,7 +176,7 @@ def _on_cells(
             need = None
     tasks = _tasks(plus, minus, dens, n, G, need)
     ride = prev_comp if paired else None
-    res = integrate_tasks(pieces, tasks, n, comp, d, atol, ride, origin, shared=need is None)
+    res = integrate_tasks(pieces, tasks, n, comp, d, atol, ride, origin)
     vals = _cell_values(tasks, res.green, res.green_abs, n, G)
     masses, moments, cost = _moments(vals, comp, p, w)
     problem = _self_check(masses, geo, comp, d)
@@ -191,7 +191,7 @@ def _on_cells(
         else:  # the previous density alone, on every piece
             Gp = prev_comp.size
             alone = _tasks(plus, minus, np.zeros(P, dtype=bool), n, Gp, None)
-            r = integrate_tasks(pieces, alone, n, prev_comp, d, atol, shared=True)
+            r = integrate_tasks(pieces, alone, n, prev_comp, d, atol)
             vals_prev = _cell_values(alone, r.green, r.green_abs, n, Gp)
         m_prev, q_prev, _ = _moments(vals_prev, prev_comp, p, w)
         problem = _self_check(m_prev, geo, prev_comp, d)
@@ -255,21 +255,22 @@ def _tasks(
     G: int,
     need: NDArray[np.bool_] | None,
 ) -> Tasks:
-    """The (piece, component) pairs to integrate: all of them (``need`` None), or those some
-    cell on either side needs (:func:`controllers.component_screening.needed_components`); a
-    side whose cell does not need the component counts for no cell (index ``n``), so the
-    task's tolerance comes from the cell that does and its integrals go to that cell only."""
+    """What to integrate: every component on every piece (``need`` None: one task a piece,
+    with all ``G`` components), or the (piece, component) pairs some cell on either side
+    needs (:func:`controllers.component_screening.needed_components`; one task a pair), a
+    side whose cell does not need the component counting for no cell (index ``n``), so that
+    the task's tolerance comes from the cell that does and its integrals go to that cell
+    only."""
     P = plus.size
     if need is None:
-        tp = np.arange(P).repeat(G)
-        tc = np.tile(np.arange(G), P)
-        return Tasks(tp, tc, plus[tp], minus[tp], dens[tp])
+        tc = np.broadcast_to(np.arange(G), (P, G))
+        return Tasks(np.arange(P), tc, plus, minus, dens)
     need_ext = np.vstack((need, np.zeros((1, G), dtype=bool)))
     up, um = need_ext[plus], need_ext[minus]  # (P, G)
     tp, tc = (up | um).nonzero()
     return Tasks(
         tp,
-        tc,
+        tc[:, None],
         np.where(up[tp, tc], plus[tp], n),
         np.where(um[tp, tc], minus[tp], n),
         dens[tp],

@@ -55,6 +55,7 @@ bounds.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -226,26 +227,34 @@ _TINY = 1e-150  # (1 / _TINY times a z-score stays finite)
 
 
 def green_values(
-    x: Array, y: Array, comp: Components, g: IntArray, domain: Domain, weight: Array | None = None
+    x: Array,
+    y: Array,
+    comp: Components,
+    g: IntArray,
+    domain: Domain,
+    weight: Array | None = None,
+    out: Array | None = None,
 ) -> tuple[Array, Array]:
     """Antiderivatives at the nodes ``(x, y)`` ``(k, m)`` of ``m`` panels, panel ``j`` taking
-    component ``g[j]`` of ``comp``.
+    the components ``g[:, j]`` of ``comp`` (``g`` ``(C, m)``).
 
-    Returns ``V`` of shape ``(8, k, m)``: index ``4 v + j`` holds variant ``v`` (0 = L,
+    Returns ``V`` of shape ``(8, C, k, m)``: index ``4 v + j`` holds variant ``v`` (0 = L,
     1 = R) of moment ``j``: the antiderivatives in ``x`` of the component's density ``f``,
     ``(x - mu_x) f``, ``(y - mu_y) f`` and ``|q - mu|^2 f``, times ``weight`` ``(k, m)`` if
-    given; and the densities ``f`` ``(k, m)`` (unweighted).
+    given (written to ``out`` if given); and the densities ``f`` ``(C, k, m)`` (unweighted).
     """
     k, m = x.shape
-    mux, muy = comp.mu[g, 0], comp.mu[g, 1]
-    yc = y - muy  # (k, m)
-    u = yc / comp.sy[g]
+    C = g.shape[0]
+    gg = g[:, None, :]  # (C, 1, m): per panel, broadcast over its nodes
+    mux, muy = comp.mu[gg, 0], comp.mu[gg, 1]
+    yc = y - muy  # (C, k, m)
+    u = yc / comp.sy[gg]
     ny = np.exp(-0.5 * u * u)
-    ny *= comp.norm_y[g]
-    mc = comp.beta[g] * yc
+    ny *= comp.norm_y[gg]
+    mc = comp.beta[gg] * yc
     xm = x - mux
     xm += mc  # x_c + m
-    sc = comp.sc[g]
+    sc = comp.sc[gg]
     z = (xm - 2.0 * mc) / sc
     phi = np.exp(-0.5 * z * z)
     phi *= _INV_SQRT_2PI
@@ -272,7 +281,7 @@ def green_values(
     f = ny * phi / sc
     if weight is not None:
         ny *= weight
-    V = np.empty((8, k, m))
+    V = np.empty((8, C, k, m)) if out is None else out
     yc2 = yc * yc
     g0 = np.multiply(ny, cdf, out=V[0])
     np.multiply(ny, m1L, out=V[1])
@@ -300,20 +309,31 @@ def _edge_terms(
     d2: Array,
     sign: float,
 ) -> None:
-    """Subtract, in place, the conditional moments beyond ``edge`` on the panels ``sel``
-    (columns of the ``(k, m)`` arrays; ``mux``, ``sc`` per panel): ``sign = -1`` for the left
-    edge (the part left of it), ``+1`` for the right edge (the part right of it)."""
-    idx: slice | IntArray = slice(None) if sel.all() else sel.nonzero()[0]
-    mck = mc[:, idx]
-    sck = sc[idx]
-    e_m = (edge - mux[idx]) + mck
+    """Subtract, in place, the conditional moments beyond ``edge`` for the (component, panel)
+    pairs ``sel`` ``(C, m)`` of the ``(C, k, m)`` arrays (``mux``, ``sc`` ``(C, 1, m)``):
+    ``sign = -1`` for the left edge (the part left of it), ``+1`` for the right edge (the
+    part right of it)."""
+    if sel.all():
+        ci: slice | IntArray = slice(None)
+        pj: slice | IntArray = slice(None)
+        mck, sck, mx, m2 = mc, sc, mux, m2s2
+    else:
+        ci, pj = sel.nonzero()
+        mck = mc[ci, :, pj]  # (L, k)
+        sck, mx, m2 = sc[ci, :, pj], mux[ci, :, pj], m2s2[ci, :, pj]
+    e_m = (edge - mx) + mck
     ze = (e_m - 2.0 * mck) / sck
     sphie = np.exp(-0.5 * ze * ze)
     sphie *= sck * _INV_SQRT_2PI
     ce = ndtr(-sign * ze)
-    d0[:, idx] -= ce
-    d1[:, idx] -= mck * ce + sign * sphie
-    d2[:, idx] -= m2s2[:, idx] * ce + sign * e_m * sphie
+    if isinstance(ci, slice):
+        d0 -= ce
+        d1 -= mck * ce + sign * sphie
+        d2 -= m2 * ce + sign * e_m * sphie
+        return
+    d0[ci, :, pj] -= ce
+    d1[ci, :, pj] -= mck * ce + sign * sphie
+    d2[ci, :, pj] -= m2 * ce + sign * e_m * sphie
 
 
 class Pieces(NamedTuple):
@@ -359,15 +379,16 @@ class Pieces(NamedTuple):
 
 
 class Tasks(NamedTuple):
-    """What to integrate: task ``t`` is component ``comp[t]`` along piece ``piece[t]``, added to
+    """What to integrate: task ``t`` is the components ``comp[t]`` (``(T, C)``: one each when
+    screened, all ``G`` of them on every piece otherwise) along piece ``piece[t]``, added to
     cell ``plus[t]`` and subtracted from cell ``minus[t]`` (``n_cells``: no cell -- a side
     whose cell does not need the component), with the density's moments for the Jacobian
-    where ``density[t]``.  Only the (piece, component) pairs some cell needs are tasks, so one
-    integration covers every component without evaluating any component where no cell
-    needs it."""
+    where ``density[t]``.  Screened, only the (piece, component) pairs some cell needs are
+    tasks, so one integration covers every component without evaluating any component
+    where no cell needs it."""
 
     piece: IntArray
-    comp: IntArray
+    comp: IntArray  # (T, C)
     plus: IntArray
     minus: IntArray
     density: NDArray[np.bool_]
@@ -387,33 +408,39 @@ _RIDE = GREEN + 2
 
 
 class TaskIntegrals(NamedTuple):
-    """Result of :func:`integrate_tasks`: ``values`` ``(T, rows)`` per task (rows as above),
-    the number of accepted panels, and the panels left by the safety net's limits
-    (``unconverged``; 0 in every case we have seen)."""
+    """Result of :func:`integrate_tasks`: ``values`` ``(T, rows)`` per task (rows as above,
+    each per component of the task, ``(row, c)`` flattened; the Jacobian's moments summed
+    over the task's components), the number of accepted panels, and the panels left by the
+    safety net's limits (``unconverged``; 0 in every case we have seen)."""
 
     values: Array
+    C: int
     ride: bool
     jac: bool
     panels: int
     unconverged: int
 
+    def _rows(self, start: int, stop: int) -> Array:
+        C = self.C
+        return self.values[:, start * C : stop * C].reshape(-1, stop - start, C)
+
     @property
     def green(self) -> Array:
-        """``(T, 8)``: the integrals of ``V dy`` (:func:`green_values`)."""
-        return self.values[:, :GREEN]
+        """``(T, 8, C)``: the integrals of ``V dy`` (:func:`green_values`)."""
+        return self._rows(0, GREEN)
 
     @property
     def green_abs(self) -> Array:
-        """``(T, 2)``: the integrals of ``|G0 dy|`` of the L and R variants."""
-        return self.values[:, GREEN : GREEN + 2]
+        """``(T, 2, C)``: the integrals of ``|G0 dy|`` of the L and R variants."""
+        return self._rows(GREEN, GREEN + 2)
 
     @property
     def ride_green(self) -> Array | None:
-        return self.values[:, GREEN_ROWS : GREEN_ROWS + GREEN] if self.ride else None
+        return self._rows(GREEN_ROWS, GREEN_ROWS + GREEN) if self.ride else None
 
     @property
     def ride_abs(self) -> Array | None:
-        return self.values[:, GREEN_ROWS + GREEN : GREEN_ROWS + _RIDE] if self.ride else None
+        return self._rows(GREEN_ROWS + GREEN, GREEN_ROWS + _RIDE) if self.ride else None
 
     @property
     def moments(self) -> Array | None:
@@ -421,15 +448,14 @@ class TaskIntegrals(NamedTuple):
         return self.values[:, -JAC:] if self.jac else None
 
 
-def _task_lines(comp: Components, ride: Components | None, g: IntArray, shared: bool) -> Array:
-    """The break-line families of each task, ``(T, F, 4)``: its component's (and its
-    riding-along partner's), or with ``shared`` every component's (every task of a piece then
-    has the same panels)."""
+def _task_lines(comp: Components, ride: Components | None, g: IntArray) -> Array:
+    """The break-line families of each task's components ``g`` ``(T, C)`` (and of their
+    riding-along partners), ``(T, F, 4)``."""
     both = comp.lines if ride is None else np.concatenate((comp.lines, ride.lines), axis=1)
-    if shared:
-        flat = both.reshape(1, -1, 4)
-        return np.broadcast_to(flat, (g.size,) + flat.shape[1:])
-    return both.take(g, axis=0)
+    T, C = g.shape
+    lines = both.take(g.ravel(), axis=0).reshape(T, C * both.shape[1], 4)
+    used = np.isfinite(lines[..., 3]).any(axis=0)  # (families that matter for some task)
+    return lines if used.all() else lines[:, used]
 
 
 def _feature_breaks(pieces: Pieces, tp: IntArray, lines: Array) -> tuple[IntArray, Array]:
@@ -535,7 +561,6 @@ def integrate_tasks(
     atol: float,
     ride: Components | None = None,
     origin: Array | None = None,
-    shared: bool = False,
     rtol: float = _CHECK_RTOL,
 ) -> TaskIntegrals:
     """Integrals of ``V dy`` (:func:`green_values`) of each task's component along its piece,
@@ -545,10 +570,10 @@ def integrate_tasks(
     their partners, for dc/dt (38): the panels are laid out for both (their break lines) and
     refined for ``comp`` alone.  ``origin`` ``(P, 2)``: with it, the tasks with ``density``
     also get the moments of ``w_g f ds`` about their piece's origin (the Jacobian's
-    integrals (35)-(36), :func:`controllers.coverage_exact._jacobian`).  ``shared``: every
-    task's panels are cut at every component's break lines (when every component is
-    integrated on every piece, as without screening: a cell deep in one component's tail is
-    then also resolved where another component's lines cross it), else at its own.
+    integrals (35)-(36), :func:`controllers.coverage_exact._jacobian`).  A task's panels are
+    cut at the break lines of all its components: with every component on every piece
+    (without screening), a cell deep in one component's tail is then also resolved where
+    another component's lines cross it.
 
     Panels come from :func:`_initial_panels`, with ``GL_NODES`` nodes each -- or, when there
     are many panels, ``GL_NODES // 2`` on those over which every Gaussian factor changes by
@@ -557,15 +582,18 @@ def integrate_tasks(
     (per variant, times the component's weight) exceed ``max(atol, rtol * scale,
     rounding)``, ``scale`` being the smallest scale (sum of absolute boundary terms of the
     variant it uses; for the density, of the density integrals) among the cells that use the
-    value: over all the cell's components with ``shared``, else of the task's component
-    alone (screened, each component is held to its own scale in the cell).
+    value: over all the cell's components when a task holds them all, else of the task's
+    component alone (screened, each component is held to its own scale in the cell).
     """
-    T = tasks.size
-    rows = GREEN_ROWS + (_RIDE if ride is not None else 0) + (JAC if origin is not None else 0)
+    T, C = tasks.comp.shape
+    rows = _rows(C, ride is not None, origin is not None)
+    ride_, jac = ride is not None, origin is not None
     if T == 0:
-        return TaskIntegrals(np.zeros((0, rows)), ride is not None, origin is not None, 0, 0)
+        return TaskIntegrals(np.zeros((0, rows)), C, ride_, jac, 0, 0)
     G = comp.size
-    lines = _task_lines(comp, ride, tasks.comp, shared)
+    shared = C > 1
+    lines = _task_lines(comp, ride, tasks.comp)
+    both = comp if ride is None else _with_ride(comp, ride)
     tid, a, b = _initial_panels(pieces, tasks.piece, lines)
     if tid.size >= _TIER_MIN_PANELS:
         smooth = _smooth_panels(pieces, tasks.piece, lines, tid, a, b)
@@ -578,12 +606,13 @@ def integrate_tasks(
         groups = [(GL_NODES, tid, a, b)]
 
     def evaluate(k: int, tg: IntArray, ag: Array, bg: Array) -> PanelEval:
-        vals, tail = _panel_values(pieces, tasks, comp, ride, origin, domain, tg, ag, bg, k)
+        vals, tail = _panel_values(pieces, tasks, both, ride, origin, domain, tg, ag, bg, k)
         return PanelEval(k, tg, ag, bg, vals, tail)
 
     evals = [evaluate(*grp) for grp in groups]
     eps64 = _EPS64
-    wt = comp.weight[tasks.comp]  # (T,) each task's component weight
+    wt = comp.weight[tasks.comp]  # (T, C) each task's components' weights
+    cab = slice(GREEN * C, GREEN_ROWS * C)  # the rows of the absolute sums
     if len(evals) == 1:
         tid_all, vals_all, tail_all = evals[0].tid, evals[0].vals, evals[0].tail
     else:
@@ -595,14 +624,15 @@ def integrate_tasks(
     # task it uses, so panels whose tails are below rtol times their task's pass whatever
     # the cells; when all do (the usual case), the cells' scales are not needed.
     task_sums = _sum_by_piece(tid_all, vals_all, T)  # (T, rows)
-    sums = task_sums[:, GREEN:GREEN_ROWS]  # (T, 3): the absolute sums
-    wp = wt[tid_all]
+    sums = task_sums[:, cab].reshape(T, ABS, C)  # the absolute sums
+    wr = np.tile(wt.T, (ABS, 1))  # (3C, T): each checked row's weight
+    wp = wr.take(tid_all, axis=1)
     tail_w = tail_all * wp
-    floor = np.maximum(eps64 * vals_all[GREEN:GREEN_ROWS] * wp, atol)
-    own = (sums * wt[:, None]).T  # (3, T)
+    floor = np.maximum(eps64 * vals_all[cab] * wp, atol)
+    own = (sums * wt[:, None, :]).reshape(T, ABS * C).T  # (3C, T)
     if (tail_w <= np.maximum(rtol * own.take(tid_all, axis=1), floor)).all():
-        return TaskIntegrals(task_sums, ride is not None, origin is not None, tid_all.size, 0)
-    # Cells' scales from the first evaluation: per cell, quantity and component.
+        return TaskIntegrals(task_sums, C, ride_, jac, tid_all.size, 0)
+    # Cells' scales from the first evaluation: per cell, component and quantity.
     cell_abs = _scatter_cells(tasks, sums, sums, n_cells, G)  # (cells + 1, G, 3)
     absL, absR = cell_abs[:, :, 0], cell_abs[:, :, 1]
     use_r = absR < absL
@@ -619,20 +649,21 @@ def integrate_tasks(
     cell_tol[:, :, 0] = np.where(use_r, np.inf, mass_scale)
     cell_tol[:, :, 1] = np.where(use_r, mass_scale, np.inf)
     cell_tol[:, :, 2] = dens_scale
-    tol = np.minimum(cell_tol[tasks.plus, tasks.comp], cell_tol[tasks.minus, tasks.comp])
-    task_tol = np.maximum(atol, rtol * tol.T)  # (3, T)
+    pl, mi = tasks.plus[:, None], tasks.minus[:, None]
+    tol = np.minimum(cell_tol[pl, tasks.comp], cell_tol[mi, tasks.comp])  # (T, C, 3)
+    task_tol = np.maximum(atol, rtol * tol.transpose(2, 1, 0).reshape(ABS * C, T))  # (3C, T)
     budget = max(_MAX_REFINED, 4 * tid.size)
     acc: list[tuple[IntArray, Array]] = []
     unconverged = 0
     for depth in range(_MAX_DEPTH + 1):
         refine: list[PanelEval] = []
         for k, tg, ag, bg, vals, tail in evals:
-            w_ = wt[tg]
             if depth == 0 and len(evals) == 1:  # the weighted tails and floors from above
                 tw, ew = tail_w, floor
             else:
+                w_ = wr.take(tg, axis=1)
                 tw = tail * w_
-                ew = np.maximum(eps64 * vals[GREEN:GREEN_ROWS] * w_, atol)
+                ew = np.maximum(eps64 * vals[cab] * w_, atol)
             done = (tw <= np.maximum(task_tol.take(tg, axis=1), ew)).all(axis=0)
             if done.all():
                 acc.append((tg, vals))
@@ -647,36 +678,47 @@ def integrate_tasks(
             unconverged = sum(r.tid.size for r in refine)
             acc += [(r.tid, r.vals) for r in refine]
             break
-        evals = []
-        for r in refine:
-            mid = 0.5 * (r.a + r.b)
-            tg2 = np.concatenate((r.tid, r.tid))
-            evals.append(evaluate(r.k, tg2, np.concatenate((r.a, mid)), np.concatenate((mid, r.b))))
+        # Every refined panel is halved, and the halves get GL_NODES nodes whatever rule the
+        # panel had: one evaluation a round.
+        ra = np.concatenate([r.a for r in refine])
+        rb = np.concatenate([r.b for r in refine])
+        rt = np.concatenate([r.tid for r in refine])
+        mid = 0.5 * (ra + rb)
+        tg2 = np.concatenate((rt, rt))
+        evals = [evaluate(GL_NODES, tg2, np.concatenate((ra, mid)), np.concatenate((mid, rb)))]
     tid_acc = np.concatenate([x[0] for x in acc])
     vals_acc = np.concatenate([x[1] for x in acc], axis=1)
     return TaskIntegrals(
-        _sum_by_piece(tid_acc, vals_acc, T),
-        ride is not None,
-        origin is not None,
-        int(tid_acc.size),
-        unconverged,
+        _sum_by_piece(tid_acc, vals_acc, T), C, ride_, jac, tid_acc.size, unconverged
     )
+
+
+def _with_ride(comp: Components, ride: Components) -> Components:
+    """``comp``'s components followed by ``ride``'s, for one evaluation of both (the weights
+    and lines of the riding-along ones are not used from here)."""
+    return Components(*(np.concatenate((x, y)) for x, y in zip(comp, ride, strict=True)))
+
+
+def _rows(C: int, ride: bool, jac: bool) -> int:
+    """Rows of a task's values (:class:`TaskIntegrals`) with ``C`` components a task."""
+    return (GREEN_ROWS + (_RIDE if ride else 0)) * C + (JAC if jac else 0)
 
 
 def _scatter_cells(tasks: Tasks, on_plus: Array, on_minus: Array, n_cells: int, G: int) -> Array:
     """Per cell (and "no cell", index ``n_cells``) and component, the sum of its tasks'
-    ``on_plus`` ``(T, C)`` where it is the ``plus`` cell and of ``on_minus`` where it is the
-    ``minus`` one: ``(n_cells + 1, G, C)``."""
-    C = on_plus.shape[1]
-    cell = np.concatenate((tasks.plus, tasks.minus)) * G + np.concatenate((tasks.comp, tasks.comp))
-    flat = (cell[:, None] * C + np.arange(C)).ravel()
-    vals = np.concatenate((on_plus, on_minus)).ravel()
-    out = np.bincount(flat, weights=vals, minlength=(n_cells + 1) * G * C)
-    return out.reshape(n_cells + 1, G, C)
+    ``on_plus`` ``(T, R, C)`` (R quantities for each of the task's C components) where it is
+    the ``plus`` cell and of ``on_minus`` where it is the ``minus`` one: ``(n_cells + 1, G, R)``."""
+    T, R, C = on_plus.shape
+    cells = np.concatenate((tasks.plus, tasks.minus))[:, None] * G
+    cell = (cells + np.concatenate((tasks.comp, tasks.comp))).ravel()  # (2 T C,)
+    flat = (cell[:, None] * R + np.arange(R)).ravel()
+    vals = np.concatenate((on_plus, on_minus)).transpose(0, 2, 1).ravel()
+    out = np.bincount(flat, weights=vals, minlength=(n_cells + 1) * G * R)
+    return out.reshape(n_cells + 1, G, R)
 
 
 def cell_sums(tasks: Tasks, values: Array, n_cells: int, G: int, sign: float) -> Array:
-    """Per cell and component, ``(n_cells, G, C)``: the sum of ``values`` ``(T, C)`` over the
+    """Per cell and component, ``(n_cells, G, R)``: the sum of ``values`` ``(T, R, C)`` over the
     tasks that add to the cell plus ``sign`` times the sum over those that subtract from it
     (``sign = -1``: the cell's Green's-theorem integrals; ``+1``: its absolute sums)."""
     return _scatter_cells(tasks, values, sign * values, n_cells, G)[:n_cells]
@@ -754,13 +796,14 @@ def _panel_values(
     run over whole contiguous rows (:func:`_node_sum`); the panels go in chunks of
     ``_CHUNK_NODES`` nodes, so that each of the evaluation's many temporary arrays stays in
     the processor's cache (2-2.5x faster than one pass over every panel at 200 robots)."""
-    nrow = GREEN_ROWS + (_RIDE if ride is not None else 0) + (JAC if origin is not None else 0)
+    C = tasks.comp.shape[1]
+    nrow = _rows(C, ride is not None, origin is not None)
     m = tid.size
-    chunk = max(1, _CHUNK_NODES // k)
+    chunk = max(1, _CHUNK_NODES // (k * C))
     if m <= chunk:
         return _panel_chunk(pieces, tasks, comp, ride, origin, domain, tid, a, b, k, nrow)
     vals = np.empty((nrow, m))
-    tail = np.empty((ABS, m))
+    tail = np.empty((ABS * C, m))
     for s in range(0, m, chunk):
         sl = slice(s, s + chunk)
         vals[:, sl], tail[:, sl] = _panel_chunk(
@@ -769,7 +812,8 @@ def _panel_values(
     return vals, tail
 
 
-#: Nodes per evaluation chunk (:func:`_panel_values`): 8192 float64, 64 kB per array.
+#: Node evaluations (nodes times components) per chunk (:func:`_panel_values`): 8192
+#: float64, 64 kB per array.
 _CHUNK_NODES = 8192
 
 
@@ -786,59 +830,89 @@ def _panel_chunk(
     k: int,
     nrow: int,
 ) -> tuple[Array, Array]:
-    """:func:`_panel_values` on one chunk of panels."""
+    """:func:`_panel_values` on one chunk of panels.  With ``ride``, ``comp`` holds the
+    current components followed by their riding-along partners (:func:`_with_ride`), so one
+    evaluation serves both."""
     xg, wgl, tail_rows = _RULES[k]
     m = tid.size
     pid = tasks.piece.take(tid)
-    g = tasks.comp.take(tid)
+    g = tasks.comp.take(tid, axis=0).T  # (C, m)
+    C = g.shape[0]
+    C2 = C if ride is None else 2 * C
+    if ride is not None:
+        g = np.concatenate((g, g + ride.size))
     half = 0.5 * (b - a)
     s = 0.5 * (a + b) + half * xg[:, None]  # (k, m)
     # q(s) = q0 + A t + B n with A = s sinc(ks), B = s sin(ks/2) sinc(ks/2) (k s = kappa s),
     # and the tangent's y-component cos(ks) t_y + sin(ks) n_y; one sine serves both.
-    fr = pieces.frame.take(pid, axis=0)  # (m, 7)
-    ks = fr[:, 6] * s
+    fr = pieces.frame.take(pid, axis=0).T.copy()  # (7, m), rows contiguous
+    ks = fr[6] * s
     sk = np.sin(ks)
     hk = 0.5 * ks
     sh = np.sin(hk)
     nz = ks != 0.0
-    one = np.ones((2, k, m))
-    A = s * np.divide(sk, ks, out=one[0], where=nz)
-    B = s * sh * np.divide(sh, hk, out=one[1], where=nz)
-    qx = fr[:, 0] + A * fr[:, 2] + B * fr[:, 4]
-    qy = fr[:, 1] + A * fr[:, 3] + B * fr[:, 5]
-    ty = (1.0 - 2.0 * sh * sh) * fr[:, 3] + sk * fr[:, 5]  # cos = 1 - 2 sin^2
+    A = np.divide(sk, ks, out=np.ones((k, m)), where=nz)
+    A *= s
+    B = np.divide(sh, hk, out=np.ones((k, m)), where=nz)
+    B *= sh
+    B *= s
+    qx = fr[0] + A * fr[2] + B * fr[4]
+    qy = fr[1] + A * fr[3] + B * fr[5]
+    ty = (1.0 - 2.0 * sh * sh) * fr[3] + sk * fr[5]  # cos = 1 - 2 sin^2
     w = half * wgl[:, None]  # (k, m)
-    wty = w * ty
-    V, f = green_values(qx, qy, comp, g, domain, weight=wty)
-    vals = np.empty((nrow, m))
-    vals[:GREEN] = _node_sum(V)
-    chk = np.empty((ABS, k, m))
-    chk[0] = V[0]
-    chk[1] = V[4]
-    np.multiply(f, w * tasks.density[tid], out=chk[2])
-    vals[GREEN:GREEN_ROWS] = _node_sum(np.abs(chk))
-    coef = np.abs(tail_rows @ chk)  # (ABS, 2, m); includes w_m and the half length
+    # Every node value to be summed, in one array: the Green's-theorem values of all
+    # components, the checked absolute values, the riding-along components' absolute
+    # values, the Jacobian's moments (then summed over the nodes at once, and reordered).
+    nv = GREEN * C2 + ABS * C + (2 * C if ride is not None else 0)
+    S = np.empty((nv + (JAC if origin is not None else 0), k, m))
+    V = S[: GREEN * C2].reshape(GREEN, C2, k, m)
+    _, f = green_values(qx, qy, comp, g, domain, weight=w * ty, out=V)
+    chk = np.empty((ABS, C, k, m))
+    chk[0] = V[0, :C]
+    chk[1] = V[4, :C]
+    np.multiply(f[:C], w * tasks.density[tid], out=chk[2])
+    chk = chk.reshape(ABS * C, k, m)
+    row = GREEN * C2
+    np.abs(chk, out=S[row : row + ABS * C])
+    coef = np.abs(tail_rows @ chk)  # (3C, 2, m); includes w_m and the half length
     tail = 2.0 * (coef[:, 0] + coef[:, 1])
-    row = GREEN_ROWS
     if ride is not None:
-        V2, _ = green_values(qx, qy, ride, g, domain, weight=wty)
-        vals[row : row + GREEN] = _node_sum(V2)
-        vals[row + GREEN : row + _RIDE] = _node_sum(np.abs(V2[::4]))
-        row += _RIDE
+        row += ABS * C
+        np.abs(V[0, C:], out=S[row : row + C])
+        np.abs(V[4, C:], out=S[row + C : row + 2 * C])
     if origin is not None:
-        fw = chk[2] * comp.weight[g]  # w_g f ds on the density tasks, 0 elsewhere
+        # w_g f ds summed over the task's components, on the density tasks (0 elsewhere)
+        mom = S[nv:]
+        fw = mom[0]
+        np.einsum("ckm,cm->km", chk[2 * C :].reshape(C, k, m), comp.weight[g[:C]], out=fw)
         o = origin.take(pid, axis=0)
         dx = qx - o[:, 0]
         dy = qy - o[:, 1]
-        mom = np.empty((JAC, k, m))
-        mom[0] = fw
         np.multiply(fw, dx, out=mom[1])
         np.multiply(fw, dy, out=mom[2])
         np.multiply(mom[1], dx, out=mom[3])
         np.multiply(mom[1], dy, out=mom[4])
         np.multiply(mom[2], dy, out=mom[5])
-        vals[row:] = _node_sum(mom)
+    vals = _node_sum(S).take(_row_order(C, ride is not None, origin is not None), axis=0)
     return vals, tail
+
+
+@lru_cache(maxsize=64)
+def _row_order(C: int, ride: bool, jac: bool) -> IntArray:
+    """Rows of :func:`_panel_chunk`'s node sums in the order of :class:`TaskIntegrals`."""
+    C2 = 2 * C if ride else C
+    j, c = np.divmod(np.arange(GREEN * C), C)
+    order = [j * C2 + c]  # the current components' Green's-theorem values
+    base = GREEN * C2
+    order.append(base + np.arange(ABS * C))  # their absolute sums
+    if ride:
+        order.append(j * C2 + C + c)  # the riding-along components'
+        order.append(base + ABS * C + np.arange(2 * C))
+    if jac:
+        order.append(base + (ABS + (2 if ride else 0)) * C + np.arange(JAC))
+    out = np.concatenate(order)
+    out.flags.writeable = False
+    return out
 
 
 def _node_sum(v: Array) -> Array:
