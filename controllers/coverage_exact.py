@@ -50,13 +50,15 @@ from controllers.cells import CLOSURE_RTOL, CellGeometry, all_pairs_geometry, ge
 from controllers.component_screening import needed_components
 from controllers.density import GaussianMixture
 from controllers.gaussian_integrals import (
+    GREEN,
     JAC,
     Components,
     Pieces,
+    TaskIntegrals,
     Tasks,
-    cell_sums,
     components,
     integrate_tasks,
+    scatter_cells,
 )
 
 Array = NDArray[np.float64]
@@ -177,7 +179,7 @@ def _on_cells(
     tasks = _tasks(plus, minus, dens, n, G, need)
     ride = prev_comp if paired else None
     res = integrate_tasks(pieces, tasks, n, comp, d, atol, ride, origin)
-    vals = _cell_values(tasks, res.green, res.green_abs, n, G)
+    vals, vals_ride = _cell_values(tasks, res, n, G)
     masses, moments, cost = _moments(vals, comp, p, w)
     problem = _self_check(masses, geo, comp, d)
     if problem is not None:
@@ -186,13 +188,14 @@ def _on_cells(
     centroids = (moments + mass_floor * p) / denom[:, None]
     previous_centroids = None
     if prev_comp is not None:
-        if paired:
-            vals_prev = _cell_values(tasks, res.ride_green, res.ride_abs, n, G)
+        if vals_ride is not None:
+            vals_prev = vals_ride
         else:  # the previous density alone, on every piece
             Gp = prev_comp.size
             alone = _tasks(plus, minus, np.zeros(P, dtype=bool), n, Gp, None)
-            r = integrate_tasks(pieces, alone, n, prev_comp, d, atol)
-            vals_prev = _cell_values(alone, r.green, r.green_abs, n, Gp)
+            vals_prev, _ = _cell_values(
+                alone, integrate_tasks(pieces, alone, n, prev_comp, d, atol), n, Gp
+            )
         m_prev, q_prev, _ = _moments(vals_prev, prev_comp, p, w)
         problem = _self_check(m_prev, geo, prev_comp, d)
         if problem is not None:
@@ -264,7 +267,7 @@ def _tasks(
     P = plus.size
     if need is None:
         tc = np.broadcast_to(np.arange(G), (P, G))
-        return Tasks(np.arange(P), tc, plus, minus, dens)
+        return Tasks(np.arange(P), tc, plus, minus, dens, same=True)
     need_ext = np.vstack((need, np.zeros((1, G), dtype=bool)))
     up, um = need_ext[plus], need_ext[minus]  # (P, G)
     tp, tc = (up | um).nonzero()
@@ -287,14 +290,27 @@ def _pairs_with(mixture: GaussianMixture, previous: GaussianMixture) -> bool:
     )
 
 
-def _cell_values(tasks: Tasks, green: Array, green_abs: Array, n: int, G: int) -> Array:
+def _cell_values(tasks: Tasks, res: TaskIntegrals, n: int, G: int) -> tuple[Array, Array | None]:
     """Per cell and component, mass and first and second moments about the component's mean
     ``(4, N, G)``, each from the better-conditioned variant (L or R), summed over the cell's
-    tasks (a task's side whose cell does not need its component counts for no cell)."""
-    cell = cell_sums(tasks, green, n, G, -1.0).reshape(n, G, 2, 4)
-    absm = cell_sums(tasks, green_abs, n, G, 1.0)  # (N, G, 2)
-    use_r = absm[:, :, 1] < absm[:, :, 0]  # (N, G): the better-conditioned variant
-    return np.where(use_r[:, :, None], cell[:, :, 1], cell[:, :, 0]).transpose(2, 0, 1)
+    tasks (a task's side whose cell does not need its component counts for no cell); the
+    same for the riding-along components, if any (else None).  One scatter for all."""
+    parts = [res.green, res.green_abs]
+    if res.ride:
+        parts += [res.ride_green, res.ride_abs]
+    vals = np.concatenate(parts, axis=1)  # (T, 10 or 20, C)
+    sign = np.ones(vals.shape[1])
+    sign[:GREEN] = -1.0  # the Green's-theorem integrals are signed, the absolute sums not
+    sign[GREEN + 2 : 2 * GREEN + 2] = -1.0
+    cell = scatter_cells(tasks, vals, vals * sign[: vals.shape[1], None], n, G)[:n]
+
+    def pick(at: int) -> Array:
+        green = cell[:, :, at : at + GREEN].reshape(n, G, 2, 4)
+        absm = cell[:, :, at + GREEN : at + GREEN + 2]
+        use_r = absm[:, :, 1] < absm[:, :, 0]  # (N, G): the better-conditioned variant
+        return np.where(use_r[:, :, None], green[:, :, 1], green[:, :, 0]).transpose(2, 0, 1)
+
+    return pick(0), (pick(GREEN + 2) if res.ride else None)
 
 
 def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, Array, float]:
@@ -368,10 +384,11 @@ def _jacobian(
         # Per arc, the moments seen by its inner (a) and outer (b) cell.
         arc = tasks.piece
         on = (arc < na) & tasks.density
-        M = np.zeros((2, na, JAC))
+        M = np.empty((2, na, JAC))
         for side, used in enumerate((tasks.minus != n, tasks.plus != n)):
             sel = on & used
-            np.add.at(M[side], arc[sel], mom[sel])
+            flat = (arc[sel][:, None] * JAC + np.arange(JAC)).ravel()
+            M[side] = np.bincount(flat, mom[sel].ravel(), minlength=na * JAC).reshape(na, JAC)
         a, b = geo.arc_inner, geo.arc_outer
         iw2 = 1.0 / (w * w)
         # g = |(1/w_a^2 - 1/w_b^2)(q0 - p_a) + (p_b - p_a)/w_b^2| at the curve's q0, written

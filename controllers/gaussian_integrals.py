@@ -236,7 +236,8 @@ def green_values(
     out: Array | None = None,
 ) -> tuple[Array, Array]:
     """Antiderivatives at the nodes ``(x, y)`` ``(k, m)`` of ``m`` panels, panel ``j`` taking
-    the components ``g[:, j]`` of ``comp`` (``g`` ``(C, m)``).
+    the components ``g[:, j]`` of ``comp`` (``g`` ``(C, m)``; or ``(C,)``: the same components
+    on every panel).
 
     Returns ``V`` of shape ``(8, C, k, m)``: index ``4 v + j`` holds variant ``v`` (0 = L,
     1 = R) of moment ``j``: the antiderivatives in ``x`` of the component's density ``f``,
@@ -245,7 +246,8 @@ def green_values(
     """
     k, m = x.shape
     C = g.shape[0]
-    gg = g[:, None, :]  # (C, 1, m): per panel, broadcast over its nodes
+    # (C, 1, m): per panel, broadcast over its nodes; (C, 1, 1): the same on every panel
+    gg = g[:, None, :] if g.ndim == 2 else g[:, None, None]
     mux, muy = comp.mu[gg, 0], comp.mu[gg, 1]
     yc = y - muy  # (C, k, m)
     u = yc / comp.sy[gg]
@@ -310,13 +312,16 @@ def _edge_terms(
     sign: float,
 ) -> None:
     """Subtract, in place, the conditional moments beyond ``edge`` for the (component, panel)
-    pairs ``sel`` ``(C, m)`` of the ``(C, k, m)`` arrays (``mux``, ``sc`` ``(C, 1, m)``):
-    ``sign = -1`` for the left edge (the part left of it), ``+1`` for the right edge (the
-    part right of it)."""
+    pairs ``sel`` ``(C, m)`` of the ``(C, k, m)`` arrays (``mux``, ``sc`` ``(C, 1, m)``; or
+    ``sel`` ``(C,)``: whole components, ``mux``, ``sc`` ``(C, 1, 1)``): ``sign = -1`` for the
+    left edge (the part left of it), ``+1`` for the right edge (the part right of it)."""
     if sel.all():
         ci: slice | IntArray = slice(None)
         pj: slice | IntArray = slice(None)
         mck, sck, mx, m2 = mc, sc, mux, m2s2
+    elif sel.ndim == 1:  # whole components
+        ci = pj = sel.nonzero()[0]
+        mck, sck, mx, m2 = mc[ci], sc[ci], mux[ci], m2s2[ci]
     else:
         ci, pj = sel.nonzero()
         mck = mc[ci, :, pj]  # (L, k)
@@ -326,10 +331,10 @@ def _edge_terms(
     sphie = np.exp(-0.5 * ze * ze)
     sphie *= sck * _INV_SQRT_2PI
     ce = ndtr(-sign * ze)
-    if isinstance(ci, slice):
-        d0 -= ce
-        d1 -= mck * ce + sign * sphie
-        d2 -= m2 * ce + sign * e_m * sphie
+    if isinstance(ci, slice) or sel.ndim == 1:
+        d0[ci] -= ce
+        d1[ci] -= mck * ce + sign * sphie
+        d2[ci] -= m2 * ce + sign * e_m * sphie
         return
     d0[ci, :, pj] -= ce
     d1[ci, :, pj] -= mck * ce + sign * sphie
@@ -392,6 +397,8 @@ class Tasks(NamedTuple):
     plus: IntArray
     minus: IntArray
     density: NDArray[np.bool_]
+    #: Whether every task holds the same components (all of them, in order).
+    same: bool = False
 
     @property
     def size(self) -> int:
@@ -467,7 +474,7 @@ def _feature_breaks(pieces: Pieces, tp: IntArray, lines: Array) -> tuple[IntArra
     # the sagitta, or the whole circle for arcs of more than half a turn.
     fr = pieces.frame.take(tp, axis=0)
     ends = pieces.ends[:, tp]  # (2, T, 2)
-    l01 = np.einsum("etk,tfk->etf", ends, E)  # (2, T, F)
+    l01 = ends[..., 0, None] * E[..., 0] + ends[..., 1, None] * E[..., 1]  # (2, T, F)
     lmin, lmax = np.minimum(l01[0], l01[1]), np.maximum(l01[0], l01[1])
     kap = fr[:, 6]
     curved = kap > 0
@@ -480,7 +487,9 @@ def _feature_breaks(pieces: Pieces, tp: IntArray, lines: Array) -> tuple[IntArra
     if big.any():
         Rb = R[big]
         fb = fr[big]
-        lc = np.einsum("tk,tfk->tf", fb[:, 0:2] + Rb * fb[:, 4:6], E[big])
+        cen = fb[:, 0:2] + Rb * fb[:, 4:6]
+        Eb = E[big]
+        lc = cen[:, 0, None] * Eb[..., 0] + cen[:, 1, None] * Eb[..., 1]
         lmin[big] = lc - Rb
         lmax[big] = lc + Rb
     step = _BREAK_STEP * om  # inf for the families that cannot matter: no crossings
@@ -502,7 +511,7 @@ def _feature_breaks(pieces: Pieces, tp: IntArray, lines: Array) -> tuple[IntArra
     # e . q0, e . t, e . n for every (task, line) combination.
     e = E[ti, li]  # (M, 2)
     f3 = fr[ti, :6].reshape(-1, 3, 2)
-    eq, et, en = np.einsum("mjk,mk->jm", f3, e)
+    eq, et, en = (f3[:, :, 0] * e[:, 0, None] + f3[:, :, 1] * e[:, 1, None]).T
     kp = kap[ti]
     roots = crossing_parameters(kp, 0.0, et, en, eq - (c0[ti, li] + kk * step[ti, li]))  # (M, 2)
     p_ = tp[ti]
@@ -633,7 +642,7 @@ def integrate_tasks(
     if (tail_w <= np.maximum(rtol * own.take(tid_all, axis=1), floor)).all():
         return TaskIntegrals(task_sums, C, ride_, jac, tid_all.size, 0)
     # Cells' scales from the first evaluation: per cell, component and quantity.
-    cell_abs = _scatter_cells(tasks, sums, sums, n_cells, G)  # (cells + 1, G, 3)
+    cell_abs = scatter_cells(tasks, sums, sums, n_cells, G)  # (cells + 1, G, 3)
     absL, absR = cell_abs[:, :, 0], cell_abs[:, :, 1]
     use_r = absR < absL
     wg = comp.weight
@@ -704,7 +713,7 @@ def _rows(C: int, ride: bool, jac: bool) -> int:
     return (GREEN_ROWS + (_RIDE if ride else 0)) * C + (JAC if jac else 0)
 
 
-def _scatter_cells(tasks: Tasks, on_plus: Array, on_minus: Array, n_cells: int, G: int) -> Array:
+def scatter_cells(tasks: Tasks, on_plus: Array, on_minus: Array, n_cells: int, G: int) -> Array:
     """Per cell (and "no cell", index ``n_cells``) and component, the sum of its tasks'
     ``on_plus`` ``(T, R, C)`` (R quantities for each of the task's C components) where it is
     the ``plus`` cell and of ``on_minus`` where it is the ``minus`` one: ``(n_cells + 1, G, R)``."""
@@ -715,13 +724,6 @@ def _scatter_cells(tasks: Tasks, on_plus: Array, on_minus: Array, n_cells: int, 
     vals = np.concatenate((on_plus, on_minus)).transpose(0, 2, 1).ravel()
     out = np.bincount(flat, weights=vals, minlength=(n_cells + 1) * G * R)
     return out.reshape(n_cells + 1, G, R)
-
-
-def cell_sums(tasks: Tasks, values: Array, n_cells: int, G: int, sign: float) -> Array:
-    """Per cell and component, ``(n_cells, G, R)``: the sum of ``values`` ``(T, R, C)`` over the
-    tasks that add to the cell plus ``sign`` times the sum over those that subtract from it
-    (``sign = -1``: the cell's Green's-theorem integrals; ``+1``: its absolute sums)."""
-    return _scatter_cells(tasks, values, sign * values, n_cells, G)[:n_cells]
 
 
 def _smooth_panels(
@@ -745,7 +747,8 @@ def _smooth_panels(
         B = s * sh * np.divide(sh, hk, out=np.ones_like(ks), where=nz)
         ends.append(q0 + A[:, None] * t + B[:, None] * n)
     ln = lines.take(tid, axis=0)  # (m, F, 4)
-    chord = np.abs(np.einsum("mk,mfk->mf", ends[1] - ends[0], ln[..., :2]))
+    de = ends[1] - ends[0]
+    chord = np.abs(de[:, 0, None] * ln[..., 0] + de[:, 1, None] * ln[..., 1])
     R = np.divide(1.0, kap, out=np.zeros_like(kap), where=kap > 0)
     sag = 2.0 * R * np.sin(0.25 * np.minimum(ang, np.pi)) ** 2
     change = chord + 2.0 * sag[:, None]
@@ -836,7 +839,7 @@ def _panel_chunk(
     xg, wgl, tail_rows = _RULES[k]
     m = tid.size
     pid = tasks.piece.take(tid)
-    g = tasks.comp.take(tid, axis=0).T  # (C, m)
+    g = tasks.comp[0] if tasks.same else tasks.comp.take(tid, axis=0).T  # (C,) or (C, m)
     C = g.shape[0]
     C2 = C if ride is None else 2 * C
     if ride is not None:
@@ -884,7 +887,9 @@ def _panel_chunk(
         # w_g f ds summed over the task's components, on the density tasks (0 elsewhere)
         mom = S[nv:]
         fw = mom[0]
-        np.einsum("ckm,cm->km", chk[2 * C :].reshape(C, k, m), comp.weight[g[:C]], out=fw)
+        wg = comp.weight[g[:C]]
+        spec = "ckm,c->km" if tasks.same else "ckm,cm->km"
+        np.einsum(spec, chk[2 * C :].reshape(C, k, m), wg, out=fw)
         o = origin.take(pid, axis=0)
         dx = qx - o[:, 0]
         dy = qy - o[:, 1]
