@@ -56,8 +56,9 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def draw(rows: list[dict], png: Path) -> None:
-    """The log-log figure of the module docstring, written to ``png``."""
+def draw(rows: list[dict], png: Path, note: str = "") -> None:
+    """The log-log figure of the module docstring, written to ``png`` (``note``: added to
+    the title, e.g. the machine's load during the run)."""
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=150)
     markers = {2: "o", 10: "s"}
     for m in sorted({r["targets"] for r in rows}):
@@ -85,11 +86,11 @@ def draw(rows: list[dict], png: Path) -> None:
     ax.set_xscale("log")
     ax.set_yscale("log")
     x0 = min(r["n"] for r in rows)
-    ax.text(x0, PERIOD_MS * 1.08, "33 ms: one Robotarium period", color="r", fontsize=8)
+    ax.text(x0 * 1.15, PERIOD_MS * 1.08, "33 ms: one Robotarium period", color="r", fontsize=8)
     ax.set_xlabel("robots N")
     ax.set_ylabel("time per control step (ms)")
-    ax.set_title("CoverageTracker.step in closed loop on the swarm scenarios (bench/step.py)",
-                 fontsize=9)  # fmt: skip
+    title = "CoverageTracker.step in closed loop on the swarm scenarios (bench/step.py)"
+    ax.set_title(title + (f"\n{note}" if note else ""), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
@@ -105,12 +106,15 @@ def main(argv: list[str] | None = None) -> int:
                         help="the figure to write (default docs/step_scaling.png)")  # fmt: skip
     parser.add_argument("--no-figure", action="store_true", help="print the table only")
     args = parser.parse_args(argv)
-    rows = json.loads(args.json.read_text())["results"]
+    data = json.loads(args.json.read_text())
+    rows = data["results"]
     if not rows:
         print(f"{args.json}: no results", file=sys.stderr)
         return 1
     if not args.no_figure:
-        draw(rows, args.png)
+        load = data.get("load_before")
+        note = f"{data.get('date', '')}, 1-minute load {load[0]:.1f} before the run" if load else ""
+        draw(rows, args.png, note)
         print(f"wrote {args.png}", file=sys.stderr)
     print(markdown_table(rows))
     return 0
