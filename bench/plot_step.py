@@ -3,7 +3,7 @@
 Interface (what docs/regenerate.py calls)::
 
     python bench/step.py --json-out step.json
-    python bench/plot_step.py step.json docs/step_scaling.png > table.md
+    python bench/plot_step.py step.json docs/step_scaling.png   # prints the table
 
 ``plot_step.py JSON PNG`` writes the figure (log-log: step median and p95 and the coverage
 median per target count, the Robotarium's 33 ms control period, and the rps certificate

@@ -23,7 +23,7 @@ Prints one JSON object on stdout, ``{"results": [{"n", "targets", "step_median_m
 PATH (what ``bench/plot_step.py PATH docs/step_scaling.png`` draws and tabulates)::
 
     python bench/step.py --json-out step.json
-    python bench/plot_step.py step.json docs/step_scaling.png > table.md
+    python bench/plot_step.py step.json docs/step_scaling.png   # prints the table
 """
 
 from __future__ import annotations

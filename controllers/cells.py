@@ -68,6 +68,24 @@ midpoint tests grow linearly with ``N`` (about 1.7 candidate pairs per true neig
 at ``N = 200``); the only quadratic parts are ``N x N`` boolean tables, well under a
 millisecond at ``N = 200``.
 
+Warm start
+----------
+In closed loop the robots move a few millimetres a step, and the block members change little.
+With slack ``Delta``, the members ``Pi_B = {i : max(mindist(p0_i, B) - Delta, 0)^2 / w_i^2 <=
+min_k (maxdist(p0_k, B) + Delta)^2 / w_k^2}`` contain the members ``M_B(p)`` of *every*
+placement ``p`` with ``|p_k - p0_k| <= Delta`` for all ``k``.  The distance from a point to B is
+1-Lipschitz in the point, so ``mindist(p_i, B) >= mindist(p0_i, B) - Delta`` and
+``maxdist(p_k, B) <= maxdist(p0_k, B) + Delta``; then a member of ``M_B(p)`` satisfies the
+inequality of ``Pi_B``.  The hierarchy refines these pools exactly as it refines members.
+:func:`geometry_of_valid` with ``warm`` keeps the pools (:class:`Candidates`, built at
+``p0`` with ``Delta = WARM_SLACK`` of the finest blocks' shorter side) and, while every robot
+is within ``Delta`` of ``p0`` (same team, weights and arena: :meth:`Candidates.covers`),
+filters each step's exact members from them with one level of :func:`_members` instead of
+four.  Those are the lists a fresh construction finds (the robot attaining ``U_B`` is a
+member, so it is in the pool), so the cells are the same.  When a robot has moved farther,
+the pools are built anew.  The candidate pairs are reused when the member lists did not
+change.
+
 Run-time check and fallback
 ---------------------------
 In this formulation each shared piece enters two cells with opposite signs,
