@@ -207,8 +207,10 @@ def test_working_set_of_large_teams_gives_the_full_solution(seed, n):
 @given(st.integers(0, 2**31 - 1), st.integers(50, 130))
 def test_piqp_back_end_gives_the_optimum_of_a_dense_team(seed, n):
     """PIQP (solver="auto" from 50 robots on): on a dense lattice with many binding rows its
-    solution keeps every row and its cost is the interior-point reference's (Clarabel to
-    1e-12) within 1e-7 relative; and it lands where OSQP at a tight tolerance lands."""
+    solution keeps every row, its cost is the interior-point reference's (Clarabel to
+    1e-12) within 1e-7 relative, and it is that reference's solution to 1e-6 m/s.  (OSQP
+    at eps 1e-9 is no reference here: on one such team it reported "solved" 3e-4 m/s from
+    the optimum, where PIQP and Clarabel agree to 3e-9.)"""
     rng = np.random.default_rng(seed)
     D = 0.17
     pts, poses = lattice(rng, n)
@@ -221,10 +223,9 @@ def test_piqp_back_end_gives_the_optimum_of_a_dense_team(seed, n):
     u.value = a.u
     assert max(float(np.max(c.violation())) for c in problem.constraints) <= 1e-8
     cost = float(np.sum((a.u - u_nom) ** 2))
-    best = all_pairs_optimum(flt, pts, u_nom, poses)
+    best, u_best = all_pairs_optimum(flt, pts, u_nom, poses, solution=True)
     assert abs(cost - best) <= 1e-7 * best + 1e-10
-    tight = make_filter(n, D, ClassK(100.0), solver="osqp", eps=1e-9).filter(pts, u_nom, poses)
-    np.testing.assert_allclose(a.u, tight.u, atol=1e-6)
+    np.testing.assert_allclose(a.u, u_best, atol=1e-6)
 
 
 def test_auto_solver_is_osqp_for_small_teams_and_piqp_for_large_ones():
@@ -234,15 +235,15 @@ def test_auto_solver_is_osqp_for_small_teams_and_piqp_for_large_ones():
         make_filter(5, 0.17, ClassK(100.0), solver="gurobi")
 
 
-def all_pairs_optimum(flt, pts, u_nom, poses) -> float:
+def all_pairs_optimum(flt, pts, u_nom, poses, solution: bool = False):
     """min |u - u_nom|^2 over the filter's rows with every pair (the cvxpy reference
-    problem), by CLARABEL to 1e-12."""
+    problem), by CLARABEL to 1e-12: the cost (and with ``solution`` the minimiser)."""
     import cvxpy as cp
 
-    problem, _ = safety_problem(flt, pts, u_nom, poses)
+    problem, u = safety_problem(flt, pts, u_nom, poses)
     problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
     assert problem.status == "optimal"
-    return float(problem.value)
+    return (float(problem.value), np.array(u.value)) if solution else float(problem.value)
 
 
 def lattice(rng, n):
