@@ -36,8 +36,14 @@ _MESSAGE_IDS = (0, 1, 24, 30, 32, 33, 74, 148, 193, 242, 245, 9999)
 _INTERVALS = (-1.0, 0.0, 1.0, 5_000.0, 100_000.0, 1e6, 3e9, 1e30, -math.inf, math.nan)
 """``param2`` of MAV_CMD_SET_MESSAGE_INTERVAL: disable, default, fast, slow, absurd."""
 _MESSAGE_COMMANDS = (510, 511, 512)  # GET/SET_MESSAGE_INTERVAL, REQUEST_MESSAGE
-# Copter velocity masks, then Rover's (velocity + yaw rate, velocity, yaw, yaw rate), others.
-_TYPE_MASKS = (0x0DC7, 0x09C7, 0x05C7, 0x05E7, 0x0DE7, 0x09FF, 0x05FF, 0x0DF8, 0x0000, 0xFFFF)
+# Copter velocity masks, then Rover's (velocity + yaw rate, velocity, yaw, yaw rate), position
+# (3576), position + velocity, acceleration (3135), force, others.
+_TYPE_MASKS = (0x0DC7, 0x09C7, 0x05C7, 0x05E7, 0x0DE7, 0x09FF, 0x05FF, 0x0DF8, 0x0DC0, 0x0C3F,
+               0x0E3F, 0x0000, 0xFFFF)  # fmt: skip
+_ATTITUDE_MASKS = (0x07, 0x38, 0x40, 0x80, 0x47, 0x00, 0xFF)
+"""SET_ATTITUDE_TARGET masks: rates ignored, attitude ignored, throttle ignored, ..."""
+_FTP_OPCODES = (1, 2, 3, 4, 5, 15, 6, 7, 128, 129, 0, 255)
+_FTP_PATHS = (b"@PARAM/param.pck", b"@PARAM/param.pck?withdefaults=1", b"/", b"@SYS/x")
 _FIELD = re.compile(r"(\d*)([a-zA-Z])")
 
 
@@ -100,7 +106,9 @@ class MessageFuzzer:
         if steered and name == "command":
             return self._pick(self.commands)
         if steered and name == "type_mask":
-            return self._pick(_TYPE_MASKS)
+            return self._pick(_ATTITUDE_MASKS if code == "B" else _TYPE_MASKS)
+        if steered and name in ("seq", "count"):
+            return int(self.rng.integers(0, 6))
         if steered and name in ("coordinate_frame", "frame"):
             return self._pick((1, 7, 8, 9, 12))
         if steered and name in ("req_stream_id", "mission_type", "param_index", "start_stop"):
@@ -113,6 +121,17 @@ class MessageFuzzer:
 
     # ------------------------------------------------------------------ frames
 
+    def _ftp_payload(self) -> list[int]:
+        """A FILE_TRANSFER_PROTOCOL payload: header with a plausible opcode, size, offset."""
+        path = self._pick(_FTP_PATHS)
+        opcode = self._pick(_FTP_OPCODES)
+        size = len(path) if opcode == 4 else int(self.rng.integers(0, 256))
+        offset = self._pick((0, 1, 239, 4096, 2**31, int(self.rng.integers(0, 2**32))))
+        header = struct.pack("<HBBBBBBI", int(self.rng.integers(0, 2**16)), self._pick((0, 1, 7)),
+                             opcode, size, 0, 0, 0, offset)  # fmt: skip
+        body = path if opcode == 4 else self.rng.bytes(int(self.rng.integers(0, 240)))
+        return list((header + body).ljust(251, b"\0")[:251])
+
     def message(self):
         """One random message object of a handled type."""
         cls = self._pick(self.classes)
@@ -121,6 +140,9 @@ class MessageFuzzer:
             name: self._value(name, code, int(count or 1))
             for name, (count, code) in zip(cls.ordered_fieldnames, codes, strict=True)
         }
+        if cls.msgname == "FILE_TRANSFER_PROTOCOL" and self.rng.random() < 0.8:
+            values["payload"] = self._ftp_payload()
+            values["target_network"] = 0
         if values.get("command") in _MESSAGE_COMMANDS and self.rng.random() < 0.8:
             # A message id and an interval (COMMAND_INT params are floats too).
             values["param1"] = float(self._pick(_MESSAGE_IDS))

@@ -476,13 +476,7 @@ def test_long_statustext_from_the_vehicle_is_not_cut() -> None:
 
 @pytest.mark.parametrize(
     "command",
-    [
-        mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-        mavlink2.MAV_CMD_DO_REPOSITION,
-        mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
-        mavlink2.MAV_CMD_MISSION_START,
-        31999,
-    ],
+    [mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink2.MAV_CMD_DO_SET_ROI, 31999],
 )
 @pytest.mark.parametrize("autopilot", list(Autopilot))
 def test_unsupported_commands_are_acked_unsupported(autopilot: Autopilot, command: int) -> None:
@@ -574,7 +568,8 @@ def test_gcs_heartbeat_is_tracked() -> None:
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))
-def test_mission_request_list_is_answered_with_an_empty_list(autopilot: Autopilot) -> None:
+def test_mission_request_list_of_a_new_vehicle(autopilot: Autopilot) -> None:
+    """Nothing stored: PX4 counts 0 items, ArduPilot 1, its home at seq 0 (AP_Mission)."""
     h = Harness(autopilot)
     for mission_type in (
         mavlink2.MAV_MISSION_TYPE_MISSION,
@@ -582,10 +577,13 @@ def test_mission_request_list_is_answered_with_an_empty_list(autopilot: Autopilo
         mavlink2.MAV_MISSION_TYPE_RALLY,
     ):
         replies = h.send(h.gcs.mission_request_list_encode(1, 1, mission_type))
+        home = (
+            autopilot is Autopilot.ARDUPILOT and mission_type == mavlink2.MAV_MISSION_TYPE_MISSION
+        )
         assert [
             (m.get_type(), m.count, m.mission_type, m.target_system, m.target_component)
             for m in replies
-        ] == [("MISSION_COUNT", 0, mission_type, 255, 190)]
+        ] == [("MISSION_COUNT", int(home), mission_type, 255, 190)]
     replies = h.send(h.gcs.mission_request_list_encode(1, 1, mavlink2.MAV_MISSION_TYPE_ALL))
     assert [(m.get_type(), m.type) for m in replies] == [
         ("MISSION_ACK", mavlink2.MAV_MISSION_UNSUPPORTED)

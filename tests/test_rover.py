@@ -185,7 +185,6 @@ def test_reverse_heading_and_spin_targets():
     [
         (4, ROVER_VELOCITY_YAW_RATE_MASK, {"vx": 0.1}, None),  # HOLD: not GUIDED
         (15, 0x0427, {"vx": 0.1}, "acceleration must be ignored"),
-        (15, 0x0DFC, {"x": 1.0}, None),  # a position target: not emulated
         (15, 0x01E7, {"vx": 0.1, "yaw_rate": 1.0}, None),  # yaw and yaw rate: Rover does neither
         (15, ROVER_VELOCITY_YAW_RATE_MASK, {"vx": math.nan}, None),
     ],

@@ -96,7 +96,9 @@ def test_fuzz_the_rover_then_heartbeat_and_arm(client):
     with rover_fleet() as fleet:
         vehicle = fleet.vehicle(1)
         gcs = client(fleet.ports[1])
-        kinds = vehicle.inspect(lambda v: v.handled_message_types)
+        # SETUP_SIGNING with a random key would lock this unsigned client out (as on
+        # ArduPilot): the signing fuzz test covers it.
+        kinds = vehicle.inspect(lambda v: v.handled_message_types) - {"SETUP_SIGNING"}
         commands = vehicle.inspect(lambda v: v.handled_commands)
         names = vehicle.inspect(lambda v: v.config.make_param_table().names)
         fuzzer = MessageFuzzer(rng, kinds, commands, names)

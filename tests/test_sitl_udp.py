@@ -203,7 +203,8 @@ def test_mode_and_arm_refusals(clients) -> None:
         assert ap.arm().result == mavlink.MAV_RESULT_FAILED
         ap.pump(0.2)
         assert any("Mode not armable" in text for text in ap.texts)
-        assert ap.set_mode_ardupilot(6).result == mavlink.MAV_RESULT_FAILED  # RTL not emulated
+        assert ap.set_mode_ardupilot(3).result == mavlink.MAV_RESULT_FAILED  # AUTO: no mission
+        assert ap.set_mode_ardupilot(26).result == mavlink.MAV_RESULT_FAILED  # not emulated
         assert ap.set_mode_ardupilot(4).result == ACCEPTED
         assert ap.takeoff(2.0).result == mavlink.MAV_RESULT_FAILED  # not armed
         px4 = clients(px4_fleet.ports[1], 1)
@@ -214,9 +215,10 @@ def test_mode_and_arm_refusals(clients) -> None:
         px4.pump(0.2)
         assert any("Offboard" in text for text in px4.texts)
         assert px4.set_mode_px4(PX4Main.POSCTL).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        assert px4.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == (
-            mavlink.MAV_RESULT_UNSUPPORTED
+        assert px4.set_mode_px4(PX4Main.AUTO, PX4Sub.MISSION).result == (
+            mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # no valid mission
         )
+        assert px4.command(mavlink.MAV_CMD_DO_SET_ROI).result == mavlink.MAV_RESULT_UNSUPPORTED
 
 
 def count_messages(client: GcsClient, kind: str, duration: float) -> int:
@@ -287,7 +289,7 @@ def test_sys_status_geofence_bit_over_udp(autopilot: Autopilot, clients) -> None
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))
-def test_mission_fence_and_rally_downloads_are_empty(autopilot: Autopilot, clients) -> None:
+def test_mission_fence_and_rally_downloads_of_a_new_vehicle(autopilot: Autopilot, clients) -> None:
     with SitlFleet(count=1, autopilot=autopilot, base_port=0, speedup=SPEEDUP) as fleet:
         client = clients(fleet.ports[1], 1)
         client.connect()
@@ -298,7 +300,15 @@ def test_mission_fence_and_rally_downloads_are_empty(autopilot: Autopilot, clien
         ):
             client.conn.mav.mission_request_list_send(1, 1, mission_type)
             count = client.wait("MISSION_COUNT", 2.0, lambda m, t=mission_type: m.mission_type == t)
-            assert (count.count, count.target_system, count.target_component) == (0, 255, 190)
+            home = (
+                autopilot is Autopilot.ARDUPILOT
+                and mission_type == mavlink.MAV_MISSION_TYPE_MISSION
+            )
+            assert (count.count, count.target_system, count.target_component) == (
+                int(home),
+                255,
+                190,
+            )
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))
@@ -425,7 +435,9 @@ def test_fuzz_random_datagrams_and_messages_then_heartbeat_and_arm(
         vehicle = fleet.vehicle(1)
         client = clients(fleet.ports[1], 1)
         client.connect()
-        kinds = vehicle.inspect(lambda v: v.handled_message_types)
+        # SETUP_SIGNING with a random key would lock this unsigned client out (as on
+        # ArduPilot): the signing fuzz test covers it.
+        kinds = vehicle.inspect(lambda v: v.handled_message_types) - {"SETUP_SIGNING"}
         commands = vehicle.inspect(lambda v: v.handled_commands)
         names = vehicle.inspect(lambda v: v.config.make_param_table().names)
         fuzzer = MessageFuzzer(rng, kinds, commands, names)

@@ -20,6 +20,7 @@ __all__ = [
     "Behaviour",
     "FlightMode",
     "PX4_MODES",
+    "PX4_SUB_POSCTL_ORBIT",
     "PX4Main",
     "PX4Sub",
     "ROVER_MODES",
@@ -67,6 +68,12 @@ class Behaviour(Enum):
     """PX4 AUTO.TAKEOFF: climb to MIS_TAKEOFF_ALT, then AUTO.LOITER."""
     LAND = "land"
     """Descend at the landing rate, touch down, disarm."""
+    AUTO = "auto"
+    """ArduPilot AUTO / PX4 AUTO.MISSION: fly the uploaded mission (vehicles/navigator.py)."""
+    RTL = "rtl"
+    """Climb to the return altitude, fly home, land."""
+    ORBIT = "orbit"
+    """PX4's orbit (MAV_CMD_DO_ORBIT): circle a point."""
 
 
 @dataclass(frozen=True)
@@ -104,6 +111,10 @@ class PX4Sub:
     LAND = 6
 
 
+PX4_SUB_POSCTL_ORBIT = 1
+"""PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT: POSCTL's sub mode while orbiting."""
+
+
 def px4_custom_mode(main_mode: int, sub_mode: int = 0) -> int:
     """Pack a PX4 main/sub mode pair into ``HEARTBEAT.custom_mode``."""
     if not 0 <= main_mode <= 255:
@@ -125,6 +136,8 @@ ARDUPILOT_MODES: tuple[FlightMode, ...] = (
     FlightMode("GUIDED", 4, Behaviour.GUIDED, True, _AP_BASE | _GUIDED),
     FlightMode("LOITER", 5, Behaviour.HOLD, True, _AP_BASE | _GUIDED),
     FlightMode("LAND", 9, Behaviour.LAND, False, _AP_BASE | _GUIDED),
+    FlightMode("AUTO", 3, Behaviour.AUTO, False, _AP_BASE | _GUIDED),
+    FlightMode("RTL", 6, Behaviour.RTL, False, _AP_BASE | _GUIDED),
     FlightMode("POSHOLD", 16, Behaviour.HOLD, True, _AP_BASE | _GUIDED),
     FlightMode("BRAKE", 17, Behaviour.HOLD, False, _AP_BASE | _GUIDED),
 )
@@ -192,6 +205,23 @@ PX4_MODES: tuple[FlightMode, ...] = (
         "AUTO.LAND", px4_custom_mode(PX4Main.AUTO, PX4Sub.LAND), Behaviour.LAND, False, _PX4_AUTO
     ),
     FlightMode("OFFBOARD", px4_custom_mode(PX4Main.OFFBOARD), Behaviour.OFFBOARD, True, _PX4_AUTO),
+    FlightMode(
+        "AUTO.MISSION",
+        px4_custom_mode(PX4Main.AUTO, PX4Sub.MISSION),
+        Behaviour.AUTO,
+        True,
+        _PX4_AUTO,
+    ),
+    FlightMode(
+        "AUTO.RTL", px4_custom_mode(PX4Main.AUTO, PX4Sub.RTL), Behaviour.RTL, False, _PX4_AUTO
+    ),
+    FlightMode(
+        "ORBIT",
+        px4_custom_mode(PX4Main.POSCTL, PX4_SUB_POSCTL_ORBIT),
+        Behaviour.ORBIT,
+        False,
+        _CUSTOM | _MANUAL | _STABILIZE | _GUIDED,
+    ),
 )
 """PX4 multicopter modes the emulator flies."""
 
@@ -204,6 +234,8 @@ ROVER_MODES: tuple[FlightMode, ...] = (
     FlightMode("STEERING", 3, Behaviour.HOLD, True, _ROVER_MANUAL | _STABILIZE),
     FlightMode("HOLD", 4, Behaviour.HOLD, True, _CUSTOM),
     FlightMode("LOITER", 5, Behaviour.HOLD, True, _ROVER_AUTO),
+    FlightMode("AUTO", 10, Behaviour.AUTO, True, _ROVER_AUTO),
+    FlightMode("RTL", 11, Behaviour.RTL, True, _ROVER_AUTO),
     FlightMode("GUIDED", 15, Behaviour.GUIDED, True, _ROVER_AUTO),
 )
 """ArduPilot Rover modes the rover emulator drives (Rover mode numbers).  Without an RC

@@ -36,6 +36,10 @@ class StreamRates:
     gps_raw_int: float = 1.0
     vfr_hud: float = 4.0
     home_position: float = 0.0
+    mission_current: float = 1.0
+    ekf_status_report: float = 1.0
+    ahrs2: float = 4.0
+    estimator_status: float = 0.0
 
     def __post_init__(self) -> None:
         for spec in fields(self):
@@ -53,7 +57,10 @@ class StreamRates:
 
     @classmethod
     def for_autopilot(cls, autopilot: Autopilot) -> StreamRates:
-        """Rates resembling the flavour's defaults on a companion-computer link."""
+        """Rates resembling the flavour's defaults on a companion-computer link: ArduPilot's
+        EKF_STATUS_REPORT (stream EXTRA3) and AHRS2 (EXTRA1), PX4's ESTIMATOR_STATUS and
+        HOME_POSITION at 0.5 Hz (``Mavlink::configure_streams_to_default``); ArduPilot
+        sends HOME_POSITION when home is set (``AP_AHRS::set_home``), not as a stream."""
         if autopilot is Autopilot.PX4:
             return cls(
                 sys_status=2.0,
@@ -63,6 +70,9 @@ class StreamRates:
                 global_position_int=30.0,
                 gps_raw_int=2.0,
                 home_position=0.5,
+                ekf_status_report=0.0,
+                ahrs2=0.0,
+                estimator_status=0.5,
             )
         return cls()
 
@@ -78,6 +88,10 @@ class StreamRates:
             mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
             mavlink2.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
             mavlink2.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            mavlink2.MAVLINK_MSG_ID_AHRS2: self.ahrs2,
+            mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
         }
 
 
@@ -104,8 +118,14 @@ class VehicleConfig:
     takeoff_tolerance: float = 0.1
     vehicle: str = "copter"
     rover: RoverParams = field(default_factory=RoverParams)
+    signing_key: bytes | None = field(default=None, repr=False)
+    """MAVLink 2 signing key (32 bytes) the vehicle boots with, as ArduPilot keeps one in
+    its storage; ``None``: unsigned until a SETUP_SIGNING.  Never shown in a repr."""
 
     def __post_init__(self) -> None:
+        key = self.signing_key
+        if key is not None and (not isinstance(key, bytes) or len(key) != 32):
+            raise ValueError("VehicleConfig.signing_key must be 32 bytes (the key is not shown)")
         if self.vehicle not in VEHICLE_KINDS:
             raise ValueError(
                 f"VehicleConfig.vehicle must be one of {VEHICLE_KINDS}, got {self.vehicle!r}"

@@ -1,4 +1,5 @@
-"""Parameter table of the MAVLink emulator and its on-the-wire encodings.
+"""Parameter table of the MAVLink emulator, its on-the-wire encodings and the parameter
+protocol (PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET answered with PARAM_VALUE).
 
 Only parameters that change the emulator's behaviour exist (timeouts, failsafe
 action, takeoff height, system id).  Names, units and defaults follow the real
@@ -16,6 +17,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
 from vehicles.flight_modes import Autopilot
 
 __all__ = [
@@ -27,6 +30,7 @@ __all__ = [
     "ParamTable",
     "ParamType",
     "default_specs",
+    "param_name",
 ]
 
 
@@ -124,7 +128,29 @@ ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
         float(2**24 - 1),  # a bitmask; larger integers are not exact in a C-cast float
         description="pre-arm checks bitmask, 1 = all, 0 = none (no sensor checks are emulated)",
     ),
-)
+    ParamSpec("WPNAV_SPEED", 1000.0, ParamType.REAL32, 20.0, 2000.0,
+              description="cm/s, horizontal speed of AUTO, RTL and GUIDED position targets"),
+    ParamSpec("WPNAV_RADIUS", 200.0, ParamType.REAL32, 5.0, 1000.0,
+              description="cm, distance at which a waypoint counts as reached"),
+    ParamSpec("WPNAV_SPEED_UP", 250.0, ParamType.REAL32, 10.0, 1000.0,
+              description="cm/s, climb rate at full SET_ATTITUDE_TARGET thrust"),
+    ParamSpec("WPNAV_SPEED_DN", 150.0, ParamType.REAL32, 10.0, 500.0,
+              description="cm/s, descent rate at zero SET_ATTITUDE_TARGET thrust"),
+    ParamSpec("RTL_ALT", 1500.0, ParamType.INT32, 200.0, 300000.0,
+              description="cm above home RTL climbs to before returning (if lower)"),
+    ParamSpec("RTL_ALT_FINAL", 0.0, ParamType.INT32, 0.0, 1000.0,
+              description="cm above home RTL descends to at home; 0 lands"),
+    ParamSpec("FENCE_ENABLE", 0.0, ParamType.INT8, 0.0, 1.0,
+              description="1 enforces the fence (also MAV_CMD_DO_FENCE_ENABLE)"),
+    ParamSpec("FENCE_TYPE", 7.0, ParamType.INT8, 0.0, 15.0,
+              description="bitmask: 1 max altitude, 2 circle about home, 4 uploaded polygons and circles"),
+    ParamSpec("FENCE_ACTION", 1.0, ParamType.INT8, 0.0, 5.0,
+              description="on a breach: 0 report, 1 RTL or land, 2 land, 3 and 5 SmartRTL (as RTL) or land, 4 brake (hold) or land"),
+    ParamSpec("FENCE_ALT_MAX", 100.0, ParamType.REAL32, 10.0, 1000.0,
+              description="m above home of the maximum-altitude fence"),
+    ParamSpec("FENCE_RADIUS", 300.0, ParamType.REAL32, 30.0, 10000.0,
+              description="m, radius of the circular fence about home"),
+)  # fmt: skip
 """Parameters of the ArduPilot flavour."""
 
 PX4_PARAMS: tuple[ParamSpec, ...] = (
@@ -186,7 +212,21 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
         description="MAVLink system id (set by the emulator configuration)",
     ),
-)
+    ParamSpec("MPC_XY_CRUISE", 5.0, ParamType.REAL32, 0.1, 20.0,
+              description="m/s, horizontal speed of missions, RTL and DO_REPOSITION"),
+    ParamSpec("NAV_ACC_RAD", 10.0, ParamType.REAL32, 0.05, 200.0,
+              description="m, horizontal distance at which a mission item counts as reached"),
+    ParamSpec("NAV_MC_ALT_RAD", 0.8, ParamType.REAL32, 0.05, 200.0,
+              description="m, vertical distance at which a mission item counts as reached"),
+    ParamSpec("MPC_THR_HOVER", 0.5, ParamType.REAL32, 0.1, 0.8,
+              description="hover thrust, the level SET_ATTITUDE_TARGET thrust is read against"),
+    ParamSpec("RTL_RETURN_ALT", 60.0, ParamType.REAL32, 0.0, 150.0,
+              description="m above home RTL climbs to before returning (if lower)"),
+    ParamSpec("RTL_DESCEND_ALT", 30.0, ParamType.REAL32, 0.0, 100.0,
+              description="m above home RTL descends to at home before landing"),
+    ParamSpec("GF_ACTION", 2.0, ParamType.INT32, 0.0, 5.0, allowed=(0.0, 1.0, 2.0, 3.0, 5.0),
+              description="on a geofence breach: 0 none, 1 warning, 2 Hold, 3 Return, 5 Land"),
+)  # fmt: skip
 """Parameters of the PX4 flavour."""
 
 
@@ -224,6 +264,14 @@ ROVER_PARAMS: tuple[ParamSpec, ...] = (
         0.0,
         float(2**24 - 1),
         description="pre-arm checks bitmask, 1 = all, 0 = none (no sensor checks are emulated)",
+    ),
+    ParamSpec(
+        "WP_RADIUS",
+        2.0,
+        ParamType.REAL32,
+        0.0,
+        1000.0,
+        description="m, distance at which a waypoint or a GUIDED position counts as reached",
     ),
     ParamSpec(
         "FRAME_CLASS",
@@ -311,6 +359,38 @@ class ParamTable:
         self._values[name] = float(value)
         return None
 
+    # ------------------------------------------------------------------ protocol
+
+    def value_message(self, name: str) -> mavlink2.MAVLink_message:
+        """PARAM_VALUE of ``name``."""
+        return mavlink2.MAVLink_param_value_message(
+            name.encode("ascii"),
+            self.encode(name),
+            int(self.spec(name).param_type),
+            len(self),
+            self.index(name),
+        )
+
+    def value_messages(self) -> list[mavlink2.MAVLink_message]:
+        """PARAM_VALUE of every parameter (the answer to PARAM_REQUEST_LIST)."""
+        return [self.value_message(name) for name in self._order]
+
+    def read_request(self, param_id: str | bytes, index: int) -> mavlink2.MAVLink_message | None:
+        """PARAM_VALUE answering PARAM_REQUEST_READ (by index when >= 0); None if unknown."""
+        name = self.name_at(index) if index >= 0 else param_name(param_id)
+        return self.value_message(name) if name is not None and name in self else None
+
+    def set_request(
+        self, param_id: str | bytes, wire_value: float
+    ) -> tuple[str, str | None, mavlink2.MAVLink_message | None]:
+        """PARAM_SET: (name, why it was refused or None, the PARAM_VALUE to send, None when
+        the name is unknown: the real autopilots do not answer then)."""
+        name = param_name(param_id)
+        if name not in self:
+            return name, None, None
+        problem = self.set(name, self.decode(name, wire_value))
+        return name, problem, self.value_message(name)
+
     def encode(self, name: str) -> float:
         """The float to put in ``PARAM_VALUE.param_value`` for ``name``."""
         spec = self._specs[name]
@@ -328,3 +408,10 @@ class ParamTable:
         raw = struct.pack("<f", wire_value)
         size = struct.calcsize(_INT_FORMATS[spec.param_type])
         return float(struct.unpack(_INT_FORMATS[spec.param_type], raw[:size])[0])
+
+
+def param_name(raw: str | bytes) -> str:
+    """A ``param_id`` field as a name (up to the first NUL)."""
+    if isinstance(raw, bytes):
+        raw = raw.split(b"\0", 1)[0].decode("ascii", errors="replace")
+    return raw.split("\0", 1)[0]

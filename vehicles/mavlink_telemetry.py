@@ -8,6 +8,7 @@ velocities in m/s (local) or cm/s (global).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,9 +27,12 @@ __all__ = [
     "StreamBuilder",
     "TelemetryContext",
     "autopilot_version",
+    "banner_texts",
     "build_stream_message",
+    "firmware_hash",
     "home_position",
     "statustext_messages",
+    "streamable",
 ]
 
 _SENSORS = (
@@ -51,15 +55,33 @@ _SENSORS = (
 """Sensors reported present, enabled and (unless a fence is breached) healthy.
 
 The geofence bit must be there: a GCS such as MAVProxy reads a clear health bit
-as "fence breach".  No fence limits are emulated, so the fence is never breached.
+as "fence breach"; it is cleared while a fence is breached.
 """
 
 _CAPABILITIES_COMMON = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_FTP
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 )
+"""Bits both firmware set (ArduPilot ``GCS_MAVLINK::capabilities`` with Copter's
+``GCS_MAVLINK_Copter::capabilities``; PX4 ``MavlinkStreamAutopilotVersion``)."""
+_CAPABILITIES = {
+    # ArduPilot: parameters C-cast, flight termination; PX4: float missions and bytewise
+    # parameters.
+    Autopilot.ARDUPILOT: _CAPABILITIES_COMMON
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION,
+    Autopilot.PX4: _CAPABILITIES_COMMON
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+}
 
 _VERSIONS = {
     # (major, minor, patch); FIRMWARE_VERSION_TYPE_OFFICIAL = 255.
@@ -93,6 +115,12 @@ class TelemetryContext:
     fence_breached: bool = False
     mav_type: int = mavlink2.MAV_TYPE_QUADROTOR
     """HEARTBEAT ``type``: QUADROTOR, or GROUND_ROVER for the rover."""
+    mission_seq: int = 0
+    mission_total: int = 0
+    mission_state: int = mavlink2.MISSION_STATE_NO_MISSION
+    mission_mode: int = 0
+    """MISSION_CURRENT's fields: item flown, items in the mission, MISSION_STATE, 1 in
+    AUTO / MISSION mode."""
 
 
 def _time_boot_ms(time_s: float) -> int:
@@ -211,6 +239,50 @@ def _vfr_hud(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
     )
 
 
+_ESTIMATOR_OK = (
+    mavlink2.EKF_ATTITUDE
+    | mavlink2.EKF_VELOCITY_HORIZ
+    | mavlink2.EKF_VELOCITY_VERT
+    | mavlink2.EKF_POS_HORIZ_REL
+    | mavlink2.EKF_POS_HORIZ_ABS
+    | mavlink2.EKF_POS_VERT_ABS
+    | mavlink2.EKF_PRED_POS_HORIZ_REL
+    | mavlink2.EKF_PRED_POS_HORIZ_ABS
+)
+"""An estimator with GPS, converged: the flags EKF3 sets (``NavEKF3_core::send_status_report``)
+and PX4's ESTIMATOR_STATUS uses with the same bit values (ESTIMATOR_ATTITUDE ...)."""
+
+
+def _ekf_status_report(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
+    """EKF_STATUS_REPORT: the flags dronekit's ``is_armable`` reads (PRED_POS_HORIZ_ABS),
+    variances of a healthy filter (a fraction of the 0.5 warning level)."""
+    return mavlink2.MAVLink_ekf_status_report_message(
+        _ESTIMATOR_OK, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0
+    )
+
+
+def _estimator_status(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
+    return mavlink2.MAVLink_estimator_status_message(
+        int(ctx.time_s * 1e6), _ESTIMATOR_OK, 0.05, 0.05, 0.05, 0.05, 0.0, 0.0, 0.8, 1.2
+    )
+
+
+def _ahrs2(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
+    """AHRS2 (ArduPilot's second attitude estimate): attitude and position, as DCM sees it."""
+    roll, pitch, yaw = ctx.state.attitude(ctx.gravity)
+    p = ctx.state.position_ned
+    lat, lon, alt = ctx.home.to_geodetic(float(p[0]), float(p[1]), float(p[2]))
+    return mavlink2.MAVLink_ahrs2_message(
+        roll, pitch, yaw, alt, int(round(lat * 1e7)), int(round(lon * 1e7))
+    )
+
+
+def _mission_current(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
+    return mavlink2.MAVLink_mission_current_message(
+        ctx.mission_seq & 0xFFFF, ctx.mission_total & 0xFFFF, ctx.mission_state, ctx.mission_mode
+    )
+
+
 def home_position(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
     """HOME_POSITION: home is the local NED origin."""
     return mavlink2.MAVLink_home_position_message(
@@ -228,28 +300,46 @@ def home_position(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
     )
 
 
+def firmware_hash(autopilot: Autopilot) -> bytes:
+    """The 8 bytes standing for the firmware's git hash: not a real commit, but stable
+    (the SHA-1 of "hetcov <flavour> <version>")."""
+    major, minor, patch = _VERSIONS[autopilot]
+    return hashlib.sha1(f"hetcov {autopilot.value} {major}.{minor}.{patch}".encode()).digest()[:8]
+
+
 def autopilot_version(autopilot: Autopilot, system_id: int) -> mavlink2.MAVLink_message:
-    """AUTOPILOT_VERSION with the flavour's capability bits and a version number."""
-    encoding = (
-        mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-        if autopilot is Autopilot.ARDUPILOT
-        else mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-    )
+    """AUTOPILOT_VERSION with the flavour's capability bits and version.
+
+    ``flight_custom_version`` carries the git hash as each firmware does: ArduPilot the 8
+    ASCII characters of its short hash (``AP_FWVersion::fw_hash_str``), PX4 the hash's
+    first 8 bytes; MAVSDK shows either as hex digits.
+    """
     major, minor, patch = _VERSIONS[autopilot]
     version = (major << 24) | (minor << 16) | (patch << 8) | 255
+    digest = firmware_hash(autopilot)
+    custom = list(digest.hex()[:8].encode()) if autopilot is Autopilot.ARDUPILOT else list(digest)
     return mavlink2.MAVLink_autopilot_version_message(
-        _CAPABILITIES_COMMON | encoding,
+        _CAPABILITIES[autopilot],
         version,
         0,
         0,
         0,
-        list(b"hetcov\0\0"),
+        custom,
         [0] * 8,
         [0] * 8,
         0,
         0,
         0x4845_5443_4F56_0000 | system_id,
     )
+
+
+def banner_texts(autopilot: Autopilot, rover: bool = False) -> list[str]:
+    """What MAV_CMD_DO_SEND_BANNER sends (ArduPilot ``GCS_MAVLINK::send_banner`` and
+    Copter's frame line): the firmware string, then the frame."""
+    major, minor, patch = _VERSIONS[autopilot]
+    name = "ArduRover" if rover else "ArduCopter"
+    texts = [f"{name} V{major}.{minor}.{patch} ({firmware_hash(autopilot).hex()[:8]})"]
+    return texts if rover else [*texts, "Frame: QUAD/X"]
 
 
 StreamBuilder = Callable[[TelemetryContext], mavlink2.MAVLink_message]
@@ -264,8 +354,24 @@ STREAMABLE: dict[int, StreamBuilder] = {
     mavlink2.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
     mavlink2.MAVLINK_MSG_ID_HOME_POSITION: home_position,
     mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: _extended_sys_state,
+    mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: _mission_current,
+    mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT: _ekf_status_report,
+    mavlink2.MAVLINK_MSG_ID_AHRS2: _ahrs2,
+    mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: _estimator_status,
 }
 """Message id -> builder for every message that can be streamed or requested."""
+
+_ARDUPILOT_ONLY = frozenset(
+    {mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT, mavlink2.MAVLINK_MSG_ID_AHRS2}
+)
+_PX4_ONLY = frozenset({mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS})
+
+
+def streamable(autopilot: Autopilot) -> frozenset[int]:
+    """The message ids the flavour streams or sends on request (EKF_STATUS_REPORT and
+    AHRS2 are ArduPilot's, ESTIMATOR_STATUS is PX4's)."""
+    other = _PX4_ONLY if autopilot is Autopilot.ARDUPILOT else _ARDUPILOT_ONLY
+    return frozenset(STREAMABLE) - other
 
 
 def build_stream_message(message_id: int, ctx: TelemetryContext) -> mavlink2.MAVLink_message:

@@ -1,12 +1,19 @@
-"""MAVLink 2 autopilot emulator: the protocol state machine of one vehicle.
+"""MAVLink 2 autopilot emulator: the protocol dispatcher of one vehicle.
 
-:class:`MavlinkVehicle` imitates the subset of ArduPilot Copter or PX4 that a
-companion computer flying velocity setpoints relies on (see
-``vehicles/README_mavlink.md`` for the full list and the deviations).  It does
-no I/O: the caller feeds it received datagrams with :meth:`MavlinkVehicle.receive`
-and advances simulation time with :meth:`MavlinkVehicle.step`; both return the
-packed MAVLink 2 frames to send.  Time is simulation time in seconds, supplied by
-the caller, so the machine is deterministic and can run faster than real time.
+:class:`MavlinkVehicle` imitates ArduPilot Copter or PX4 as a companion computer or a
+ground station sees them (``vehicles/README_mavlink.md`` lists what is emulated and the
+deviations).  It does no I/O: the caller feeds it received datagrams with
+:meth:`MavlinkVehicle.receive` and advances simulation time with
+:meth:`MavlinkVehicle.step`; both return the packed MAVLink 2 frames to send.  Time is
+simulation time in seconds, supplied by the caller, so the machine is deterministic and
+can run faster than real time.
+
+Like ArduPilot's ``GCS_Common.cpp`` it dispatches, one protocol per module: commands
+(:mod:`vehicles.mavlink_commands`), parameters (:mod:`vehicles.mavlink_params`), missions,
+fences and rally points (:mod:`vehicles.mavlink_mission`), setpoints
+(:mod:`vehicles.mavlink_setpoints`), FTP (:mod:`vehicles.mavlink_ftp`), signing
+(:mod:`vehicles.mavlink_signing`), telemetry (:mod:`vehicles.mavlink_telemetry`); the
+flight logic is :mod:`vehicles.copter_flight`.
 
 A vehicle may serve several ground stations at once, each on its own *link*
 (any hashable id, e.g. the peer's UDP address): every link has its own stream
@@ -21,45 +28,48 @@ PARAM_VALUE, STATUSTEXT, ...) go to every open link, streams only where due.
 Malformed input never raises: every datagram is parsed with a fresh robust
 parser (a datagram is treated as a frame boundary), bad frames are counted in
 :attr:`MavlinkVehicle.counters`, and messages addressed to another system are
-ignored.
+ignored.  With a signing key, unsigned and wrongly signed messages are counted in
+``counters.signing_rejected`` and dropped before any handler sees them.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Hashable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from vehicles.flight_modes import (
-    ARDUPILOT_MODE_NAMES,
-    Autopilot,
-    Behaviour,
-    FlightMode,
-    boot_mode,
-    find_ardupilot_mode,
-    find_px4_mode,
-    mode_by_name,
-    px4_decode,
-)
+from vehicles.copter_flight import CopterFlight
+from vehicles.fence import Fence
+from vehicles.flight_modes import Autopilot, Behaviour, FlightMode, boot_mode
+from vehicles.guidance import Guidance, Orbit, Target, Trajectory
+from vehicles.mavlink_commands import FORCE_MAGIC, CommandHandlers
 from vehicles.mavlink_config import MAX_STREAM_RATE_HZ, StreamRates, VehicleConfig
-from vehicles.mavlink_setpoints import VelocitySetpoint, parse_velocity_setpoint
+from vehicles.mavlink_ftp import FtpServer
+from vehicles.mavlink_mission import MissionItemProtocol
+from vehicles.mavlink_setpoints import (
+    SetpointContext,
+    decode_attitude_target,
+    decode_global_int,
+    decode_local_ned,
+)
+from vehicles.mavlink_signing import Signing, SigningCounters
 from vehicles.mavlink_telemetry import (
-    STREAMABLE,
     LandedState,
     TelemetryContext,
-    autopilot_version,
     build_stream_message,
     home_position,
     statustext_messages,
+    streamable,
 )
-from vehicles.quadrotor import QuadrotorCommand, QuadrotorModel, QuadrotorState, VerticalMode
+from vehicles.navigator import Navigator
+from vehicles.quadrotor import QuadrotorModel, QuadrotorState
 from vehicles.rover import RoverState
 
 __all__ = [
     "DEFAULT_LINK",
+    "FORCE_MAGIC",
     "LinkCounters",
     "LinkId",
     "MavlinkVehicle",
@@ -76,36 +86,32 @@ LinkId = Hashable
 DEFAULT_LINK: LinkId = "default"
 """The link of :meth:`MavlinkVehicle.receive` and :meth:`MavlinkVehicle.step`."""
 
-FORCE_MAGIC = 21196
-"""``param2`` of MAV_CMD_COMPONENT_ARM_DISARM that forces (dis)arming."""
-
-_SEVERITY_CRITICAL = mavlink2.MAV_SEVERITY_CRITICAL
-_SEVERITY_WARNING = mavlink2.MAV_SEVERITY_WARNING
-_SEVERITY_INFO = mavlink2.MAV_SEVERITY_INFO
-
 _DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS: (
         mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
         mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT,
         mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT,
     ),
     mavlink2.MAV_DATA_STREAM_POSITION: (
         mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
         mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
     ),
-    mavlink2.MAV_DATA_STREAM_EXTRA1: (mavlink2.MAVLINK_MSG_ID_ATTITUDE,),
+    mavlink2.MAV_DATA_STREAM_EXTRA1: (
+        mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+        mavlink2.MAVLINK_MSG_ID_AHRS2,
+    ),
     mavlink2.MAV_DATA_STREAM_EXTRA2: (mavlink2.MAVLINK_MSG_ID_VFR_HUD,),
+    mavlink2.MAV_DATA_STREAM_EXTRA3: (mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT,),
 }
-"""ArduPilot REQUEST_DATA_STREAM groups, restricted to the messages emulated."""
+"""ArduPilot REQUEST_DATA_STREAM groups (Copter's ``STREAM_*_msgs``), restricted to the
+messages emulated."""
 
-_MISSION_TYPES = frozenset(
-    {
-        mavlink2.MAV_MISSION_TYPE_MISSION,
-        mavlink2.MAV_MISSION_TYPE_FENCE,
-        mavlink2.MAV_MISSION_TYPE_RALLY,
-    }
+_MISSION_TYPES = (
+    mavlink2.MAV_MISSION_TYPE_MISSION,
+    mavlink2.MAV_MISSION_TYPE_FENCE,
+    mavlink2.MAV_MISSION_TYPE_RALLY,
 )
-"""Mission item lists a GCS may download; the emulator's are always empty."""
 
 
 @dataclass
@@ -119,6 +125,8 @@ class LinkCounters:
     unhandled: int = 0
     setpoints_ignored: int = 0
     handler_errors: int = 0
+    signing_rejected: int = 0
+    """Messages dropped by signing: unsigned, wrongly signed or replayed."""
 
 
 @dataclass
@@ -129,10 +137,14 @@ class _LinkStreams:
     next_due: dict[int, float]
     packer: mavlink2.MAVLink
     """Packs this link's frames: its ``seq`` is the link's MAVLink sequence number."""
+    number: int = 0
 
-    def pack(self, message: mavlink2.MAVLink_message) -> bytes:
-        """One frame of ``message`` with the link's next sequence number."""
+    def pack(self, message: mavlink2.MAVLink_message, signing: Signing) -> bytes:
+        """One frame of ``message`` with the link's next sequence number (signed if
+        signing is on)."""
+        signing.configure_packer(self.packer, self.number)
         frame = message.pack(self.packer)
+        signing.after_send(self.packer)
         self.packer.seq = (self.packer.seq + 1) % 256  # pymavlink counts in send(), unused here
         return frame
 
@@ -151,7 +163,7 @@ class VehicleSnapshot:
     gcs_last_seen: float | None
 
 
-class MavlinkVehicle:
+class MavlinkVehicle(CommandHandlers, CopterFlight):
     """One emulated autopilot (protocol + flight logic + quadrotor model)."""
 
     def __init__(self, config: VehicleConfig, start_time: float = 0.0) -> None:
@@ -170,39 +182,71 @@ class MavlinkVehicle:
         self._taken_off_since_arming = False
         self._takeoff_height: float | None = None
         self._hold_height = 0.0
-        self._setpoint: VelocitySetpoint | None = None
+        self._target: Target | None = None
+        self._hold_target: Trajectory | None = None
+        self._orbit: Orbit | None = None
+        self._yaw_override: float | None = None
         self._last_setpoint_time: float | None = None
         self._failsafe_action_at: float | None = None
         self._gcs_last_seen: float | None = None
+        self._guidance = Guidance()
+        self._navigator = Navigator(self._ap, config.home)
+        self._nav_target: Trajectory | None = None
+        self._nav_landing = False
+        self._nav_rtl_pending = False
+        self._fence = Fence()
+        self._fence_breached = False
+        self._command_frame: int | None = None
+        self._signing = Signing()
+        if config.signing_key is not None:
+            self._signing.set_key(config.signing_key, 0)
+        self._ftp = FtpServer(self._params, serve_params=self._ap is Autopilot.ARDUPILOT)
         self._default_rates = config.rates.by_message_id()
         self._links: dict[LinkId, _LinkStreams] = {}
         self._link: LinkId = DEFAULT_LINK  # the link of the datagram being handled
         self._outbox: list[mavlink2.MAVLink_message] = []
         self._text_id = 0
-        self._command_handlers = {
-            mavlink2.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
-            mavlink2.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
-            mavlink2.MAV_CMD_NAV_LAND: self._cmd_land,
-            mavlink2.MAV_CMD_DO_SET_MODE: self._cmd_do_set_mode,
-            mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_message_interval,
-            mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_message_interval,
-            mavlink2.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
-            mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_request_capabilities,
-            mavlink2.MAV_CMD_GET_HOME_POSITION: self._cmd_get_home_position,
+        self._home_announced = False
+        home = self._home
+        changed = {
+            mavlink2.MAV_MISSION_TYPE_MISSION: self._mission_changed,
+            mavlink2.MAV_MISSION_TYPE_FENCE: self._fence_changed,
+            mavlink2.MAV_MISSION_TYPE_RALLY: self._rally_changed,
         }
+        self._missions = {
+            kind: MissionItemProtocol(
+                kind, self._ap, self._send, self._text, home,
+                validate=self._validate_fence if kind == mavlink2.MAV_MISSION_TYPE_FENCE else None,
+                on_change=changed[kind],
+            )
+            for kind in _MISSION_TYPES
+        }  # fmt: skip
+        self._command_handlers = self._command_table()
+        mission = self._on_mission_message
         self._message_handlers = {
             "HEARTBEAT": self._on_heartbeat,
             "SET_MODE": self._on_set_mode,
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
-            "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target_local_ned,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._on_set_position_target,
+            "SET_ATTITUDE_TARGET": self._on_set_position_target,
             "PARAM_REQUEST_LIST": self._on_param_request_list,
             "PARAM_REQUEST_READ": self._on_param_request_read,
             "PARAM_SET": self._on_param_set,
             "PING": self._on_ping,
             "TIMESYNC": self._on_timesync,
             "REQUEST_DATA_STREAM": self._on_request_data_stream,
-            "MISSION_REQUEST_LIST": self._on_mission_request_list,
+            "MISSION_REQUEST_LIST": mission,
+            "MISSION_COUNT": mission,
+            "MISSION_ITEM": mission,
+            "MISSION_ITEM_INT": mission,
+            "MISSION_REQUEST": mission,
+            "MISSION_REQUEST_INT": mission,
+            "MISSION_CLEAR_ALL": mission,
+            "MISSION_SET_CURRENT": self._on_mission_set_current,
+            "FILE_TRANSFER_PROTOCOL": self._on_file_transfer,
+            "SETUP_SIGNING": self._on_setup_signing,
         }
 
     # ------------------------------------------------------------------ queries
@@ -244,7 +288,7 @@ class MavlinkVehicle:
             return LandedState.ON_GROUND
         if self._takeoff_height is not None:
             return LandedState.TAKEOFF
-        if self._mode.behaviour is Behaviour.LAND:
+        if self._mode.behaviour is Behaviour.LAND or self._nav_landing:
             return LandedState.LANDING
         return LandedState.IN_AIR
 
@@ -263,9 +307,27 @@ class MavlinkVehicle:
         """MAV_CMD ids with a handler (all others are acked UNSUPPORTED)."""
         return frozenset(self._command_handlers)
 
+    @property
+    def signing_counters(self) -> SigningCounters:
+        """What signing did with the messages received."""
+        return self._signing.counters
+
+    @property
+    def signing_active(self) -> bool:
+        """Whether a signing key is set."""
+        return self._signing.active
+
+    def set_unix_time(self, unix_seconds: float) -> None:
+        """The wall clock, for the signing timestamp (ArduPilot takes it from GPS time)."""
+        self._signing.set_unix_time(unix_seconds)
+
     def param(self, name: str) -> float:
         """Current value of parameter ``name`` (KeyError if it does not exist)."""
         return self._params.get(name)
+
+    def mission_items(self, mission_type: int = mavlink2.MAV_MISSION_TYPE_MISSION) -> list:
+        """The stored items of a mission type (ArduPilot's home not included)."""
+        return list(self._missions[mission_type].items)
 
     @property
     def links(self) -> tuple[LinkId, ...]:
@@ -279,7 +341,9 @@ class MavlinkVehicle:
             packer = mavlink2.MAVLink(
                 None, srcSystem=self.config.system_id, srcComponent=self.config.component_id
             )
-            self._links[link] = _LinkStreams(rates, dict.fromkeys(rates, self._time), packer)
+            self._links[link] = _LinkStreams(
+                rates, dict.fromkeys(rates, self._time), packer, len(self._links)
+            )
 
     def close_link(self, link: LinkId) -> None:
         """Stop serving ``link`` and forget its rates (no-op if it is not open)."""
@@ -347,6 +411,9 @@ class MavlinkVehicle:
                 self.counters.unhandled += 1
                 continue
             self.counters.messages += 1
+            if not self._signing.check(message):
+                self.counters.signing_rejected += 1
+                continue
             if message.get_srcSystem() == self.system_id:
                 self.counters.not_for_us += 1
                 continue
@@ -358,7 +425,8 @@ class MavlinkVehicle:
                 handler(message, now)
             except Exception:
                 self.counters.handler_errors += 1
-                _log.exception("vehicle %d: error handling %s", self.system_id, message)
+                # The message's type only: a SETUP_SIGNING carries the key.
+                _log.exception("vehicle %d: error handling a %s", self.system_id, kind)
         return self._flush()
 
     def step(self, now: float) -> list[bytes]:
@@ -376,8 +444,14 @@ class MavlinkVehicle:
         Every link gets the events of the step (STATUSTEXT) and the streams due
         at its own rates.
         """
+        if not self._home_announced and not self._is_px4:
+            # ArduPilot sets home at its first position fix and tells every link.
+            self._home_announced = True
+            self._send(home_position(self._context()))
         while self._time + self._dt <= now + 1e-9:
             self._advance()
+        for protocol in self._missions.values():
+            protocol.update(self._time)
         frames = self._flush()
         context: TelemetryContext | None = None
         built: dict[int, mavlink2.MAVLink_message] = {}  # one message per id, however many links
@@ -407,10 +481,10 @@ class MavlinkVehicle:
     def _packed(self, streams: _LinkStreams, message: mavlink2.MAVLink_message) -> bytes | None:
         """``message`` packed for one link, or ``None`` (counted, logged) if it cannot be."""
         try:
-            return streams.pack(message)
+            return streams.pack(message, self._signing)
         except Exception:  # e.g. a field outside its C type: must not take the vehicle down
             self.counters.handler_errors += 1
-            _log.exception("vehicle %d: cannot pack %s", self.system_id, message)
+            _log.exception("vehicle %d: cannot pack a %s", self.system_id, message.get_type())
             return None
 
     def _streams(self) -> _LinkStreams:
@@ -420,6 +494,10 @@ class MavlinkVehicle:
 
     def _send(self, message: mavlink2.MAVLink_message) -> None:
         self._outbox.append(message)
+
+    def _send_now(self, message_id: int) -> None:
+        """Send a streamable message now (an event: the mission's current item moved)."""
+        self._send(build_stream_message(message_id, self._context()))
 
     def _text(self, severity: int, text: str) -> None:
         """Queue a STATUSTEXT; long texts go out whole, in chunks (see statustext_messages)."""
@@ -431,6 +509,35 @@ class MavlinkVehicle:
             return False
         return target_component is None or target_component in (0, self.config.component_id)
 
+    def _addressed(self, message: mavlink2.MAVLink_message, component: bool = True) -> bool:
+        """Whether ``message`` targets this vehicle (counted in ``not_for_us`` if not)."""
+        target_component = message.target_component if component else None
+        if self._for_us(message.target_system, target_component):
+            return True
+        self.counters.not_for_us += 1
+        return False
+
+    def _home(self):
+        return self.config.home
+
+    def _mission_context(self) -> dict:
+        protocol = self._missions[mavlink2.MAV_MISSION_TYPE_MISSION]
+        total = len(protocol.items)
+        if not total:
+            state = mavlink2.MISSION_STATE_NO_MISSION
+        elif self._navigator.finished:
+            state = mavlink2.MISSION_STATE_COMPLETE
+        elif self._mode.behaviour is Behaviour.AUTO:
+            state = mavlink2.MISSION_STATE_ACTIVE
+        else:
+            state = mavlink2.MISSION_STATE_NOT_STARTED
+        return {
+            "mission_seq": self._navigator.current,
+            "mission_total": total,
+            "mission_state": state,
+            "mission_mode": int(self._mode.behaviour is Behaviour.AUTO),
+        }
+
     def _context(self) -> TelemetryContext:
         return TelemetryContext(
             autopilot=self._ap,
@@ -441,6 +548,8 @@ class MavlinkVehicle:
             landed_state=self.landed_state,
             home=self.config.home,
             gravity=self.config.quadrotor.gravity,
+            fence_breached=self._fence_breached,
+            **self._mission_context(),
         )
 
     def _due_streams(self, streams: _LinkStreams) -> list[int]:
@@ -472,205 +581,6 @@ class MavlinkVehicle:
         last = self._last_setpoint_time
         return last is not None and now - last <= self._params.get("COM_OF_LOSS_T")
 
-    # ------------------------------------------------------------------ flight logic
-
-    def _advance(self) -> None:
-        command = self._control_command()
-        was_landed = self._state.landed
-        self._state = self._model.step(self._state, command)
-        self._time += self._dt
-        now = self._time
-        if command.vertical_mode is VerticalMode.CLIMB_RATE:
-            self._hold_height = self._state.height
-        if was_landed and not self._state.landed:
-            self._taken_off_since_arming = True
-            self._landed_since = None
-        elif not was_landed and self._state.landed:
-            self._on_touchdown(now)
-        self._check_takeoff_complete()
-        self._check_setpoint_timeout(now)
-        self._check_failsafe_action(now)
-        self._check_auto_disarm(now)
-
-    def _control_command(self) -> QuadrotorCommand:
-        yaw = self._state.yaw
-        if not self._armed:
-            return QuadrotorCommand(armed=False)
-        if self._takeoff_height is not None:
-            return QuadrotorCommand(height=self._takeoff_height, yaw=yaw)
-        behaviour = self._mode.behaviour
-        if behaviour is Behaviour.LAND:
-            return QuadrotorCommand(vertical_mode=VerticalMode.LAND, yaw=yaw)
-        setpoint = self._setpoint if behaviour in (Behaviour.GUIDED, Behaviour.OFFBOARD) else None
-        if self._state.landed:
-            # ArduPilot needs NAV_TAKEOFF; PX4 offboard may lift off with a climb setpoint.
-            if setpoint is not None and self._is_px4 and setpoint.climb_rate > 0.0:
-                return QuadrotorCommand(
-                    vertical_mode=VerticalMode.CLIMB_RATE, climb_rate=setpoint.climb_rate
-                )
-            return QuadrotorCommand(height=0.0, yaw=yaw)
-        if setpoint is None:
-            return QuadrotorCommand(height=self._hold_height, yaw=yaw)
-        if setpoint.climb_rate != 0.0:
-            vertical = {"vertical_mode": VerticalMode.CLIMB_RATE, "climb_rate": setpoint.climb_rate}
-        else:
-            vertical = {"height": self._hold_height}
-        return QuadrotorCommand(
-            velocity_ne=setpoint.velocity_ne,
-            yaw=setpoint.yaw,
-            yaw_rate=setpoint.yaw_rate,
-            **vertical,
-        )
-
-    def _on_touchdown(self, now: float) -> None:
-        self._landed_since = now
-        self._hold_height = 0.0
-        if not self._is_px4:
-            self._setpoint = None
-
-    def _check_takeoff_complete(self) -> None:
-        target = self._takeoff_height
-        if target is None or self._state.landed:
-            return
-        if self._state.height >= target - self.config.takeoff_tolerance:
-            self._takeoff_height = None
-            self._hold_height = target
-            if self._is_px4:
-                self._enter_mode(mode_by_name(self._ap, "AUTO.LOITER"))
-                self._hold_height = target
-
-    def _check_setpoint_timeout(self, now: float) -> None:
-        setpoint = self._setpoint
-        if self._is_px4:
-            if (
-                self._mode.behaviour is Behaviour.OFFBOARD
-                and self._armed
-                and not self._offboard_signal_ok(now)
-            ):
-                self._start_offboard_failsafe(now)
-            return
-        if setpoint is not None and now - setpoint.time > self._params.get("GUID_TIMEOUT"):
-            self._setpoint = None
-            self._hold_height = self._state.height
-
-    def _start_offboard_failsafe(self, now: float) -> None:
-        self._text(_SEVERITY_CRITICAL, "Failsafe: no offboard signal, holding")
-        self._enter_mode(mode_by_name(self._ap, "AUTO.LOITER"))
-        self._failsafe_action_at = now + self._params.get("COM_FAIL_ACT_T")
-
-    def _check_failsafe_action(self, now: float) -> None:
-        if self._failsafe_action_at is None or now + 1e-9 < self._failsafe_action_at:
-            return
-        self._failsafe_action_at = None
-        if int(self._params.get("COM_OBL_RC_ACT")) == 4 and not self._state.landed:
-            self._text(_SEVERITY_CRITICAL, "Failsafe: no offboard signal, landing")
-            self._enter_mode(mode_by_name(self._ap, "AUTO.LAND"))
-
-    def _check_auto_disarm(self, now: float) -> None:
-        if not self._armed or not self._state.landed or self._takeoff_height is not None:
-            return
-        if self._landed_since is None:
-            self._landed_since = now
-        if self._is_px4:
-            name = "COM_DISARM_LAND" if self._taken_off_since_arming else "COM_DISARM_PRFLT"
-            reason = (
-                "Disarmed by landing"
-                if self._taken_off_since_arming
-                else "Disarmed by auto preflight disarming"
-            )
-        elif self._mode.behaviour is Behaviour.LAND:
-            self._disarm("Disarming motors")  # ArduPilot LAND disarms at touchdown
-            return
-        else:
-            name, reason = "DISARM_DELAY", "Disarming motors"
-        delay = self._params.get(name)
-        if delay > 0.0 and now - self._landed_since + 1e-9 >= delay:
-            self._disarm(reason)
-
-    def _arm(self, now: float) -> None:
-        self._armed = True
-        self._landed_since = now
-        self._taken_off_since_arming = False
-        if self._mode.behaviour is Behaviour.TAKEOFF and self._takeoff_height is None:
-            self._takeoff_height = self._params.get("MIS_TAKEOFF_ALT")
-        self._text(
-            _SEVERITY_INFO, "Arming motors" if not self._is_px4 else "Armed by external command"
-        )
-
-    def _disarm(self, reason: str) -> None:
-        self._armed = False
-        self._takeoff_height = None
-        self._failsafe_action_at = None
-        self._landed_since = None
-        if not self._is_px4:
-            self._setpoint = None
-        self._text(_SEVERITY_INFO, reason)
-
-    def _enter_mode(self, mode: FlightMode) -> None:
-        """Switch mode (no checks); user-requested switches also end a failsafe hold."""
-        if mode == self._mode:
-            return
-        previous = self._mode
-        self._mode = mode
-        self._failsafe_action_at = None
-        self._hold_height = 0.0 if self._state.landed else self._state.height
-        if mode.behaviour is not Behaviour.TAKEOFF and previous.behaviour in (
-            Behaviour.TAKEOFF,
-            Behaviour.GUIDED,
-        ):
-            self._takeoff_height = None
-        if mode.behaviour is Behaviour.TAKEOFF:
-            self._takeoff_height = self._takeoff_height or self._params.get("MIS_TAKEOFF_ALT")
-        if mode.behaviour is Behaviour.GUIDED:
-            self._setpoint = None  # ArduPilot GUIDED starts by stopping at the current spot
-
-    def _arming_problem(self, now: float) -> str | None:
-        mode = self._mode
-        if self._is_px4:
-            if not mode.allows_arming:
-                return f"Arming denied: {mode.name} prevents arming"
-            if mode.needs_manual_control and not self.config.manual_control:
-                return "Arming denied: no manual control input"
-            if mode.behaviour is Behaviour.OFFBOARD and not self._offboard_signal_ok(now):
-                return "Arming denied: no offboard signal"
-            return None
-        if not mode.allows_arming:
-            return "Arm: Mode not armable"
-        return None
-
-    def _request_mode(self, mode: FlightMode | None, label: str, now: float) -> int:
-        """Apply the flavour's mode-change rules; returns a MAV_RESULT."""
-        if mode is None:
-            if self._is_px4:
-                self._text(_SEVERITY_CRITICAL, f"Switching to {label} is not emulated")
-            else:
-                self._text(_SEVERITY_WARNING, f"Mode change to {label} failed: not emulated")
-            return self._refused()
-        if mode == self._mode:
-            return mavlink2.MAV_RESULT_ACCEPTED
-        if self._is_px4:
-            if mode.needs_manual_control and not self.config.manual_control:
-                self._text(
-                    _SEVERITY_CRITICAL, f"Switching to {mode.name} denied: no manual control"
-                )
-                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-            if mode.behaviour is Behaviour.OFFBOARD and not self._offboard_signal_ok(now):
-                self._text(_SEVERITY_CRITICAL, "Switching to Offboard denied: no offboard signal")
-                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-            if mode.behaviour is Behaviour.TAKEOFF and not self._state.landed:
-                self._takeoff_height = max(self._state.height, self._params.get("MIS_TAKEOFF_ALT"))
-        self._enter_mode(mode)
-        return mavlink2.MAV_RESULT_ACCEPTED
-
-    def _mode_from_request(self, base_mode: int, custom_mode: int) -> tuple[FlightMode | None, str]:
-        if self._is_px4:
-            main, sub = px4_decode(custom_mode)
-            label = f"main mode {main} sub mode {sub}"
-            return find_px4_mode(main, sub), label
-        return find_ardupilot_mode(custom_mode), ARDUPILOT_MODE_NAMES.get(
-            custom_mode, f"mode {custom_mode}"
-        )
-
     # ------------------------------------------------------------------ messages
 
     def _on_heartbeat(self, message: mavlink2.MAVLink_message, now: float) -> None:
@@ -678,67 +588,43 @@ class MavlinkVehicle:
             self._gcs_last_seen = now
 
     def _on_set_mode(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        if not self._for_us(message.target_system):
-            self.counters.not_for_us += 1
+        if not self._addressed(message, component=False):
             return
         result = self._set_mode(message.base_mode, message.custom_mode, now)
         self._ack(message, mavlink2.MAV_CMD_DO_SET_MODE, result)
-
-    def _set_mode(self, base_mode: int, custom_mode: int, now: float) -> int:
-        if not base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            if self._is_px4:
-                self._text(_SEVERITY_CRITICAL, "Unsupported base mode without custom mode")
-                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-            return mavlink2.MAV_RESULT_DENIED
-        mode, label = self._mode_from_request(base_mode, custom_mode)
-        return self._request_mode(mode, label, now)
 
     def _ack(
         self, message: mavlink2.MAVLink_message, command: int, result: int, progress: int = 0
     ) -> None:
         self._send(
             mavlink2.MAVLink_command_ack_message(
-                command,
-                result,
-                progress,
-                0,
-                message.get_srcSystem(),
-                message.get_srcComponent(),
+                command, result, progress, 0, message.get_srcSystem(), message.get_srcComponent()
             )
         )
 
     def _on_command_long(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        params = (
-            message.param1,
-            message.param2,
-            message.param3,
-            message.param4,
-            message.param5,
-            message.param6,
-            message.param7,
+        m = message
+        self._command(
+            m, (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7), None, now
         )
-        self._command(message, params, now)
 
     def _on_command_int(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        params = (
-            message.param1,
-            message.param2,
-            message.param3,
-            message.param4,
-            float(message.x),
-            float(message.y),
-            message.z,
-        )
-        self._command(message, params, now)
+        m = message
+        params = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
+        self._command(m, params, int(m.frame), now)
 
     def _command(
-        self, message: mavlink2.MAVLink_message, params: tuple[float, ...], now: float
+        self,
+        message: mavlink2.MAVLink_message,
+        params: tuple[float, ...],
+        frame: int | None,
+        now: float,
     ) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
+        if not self._addressed(message):
             return
         handler = self._command_handlers.get(message.command)
         after_ack: list[mavlink2.MAVLink_message] = []
+        self._command_frame = frame
         if handler is None:
             result = mavlink2.MAV_RESULT_UNSUPPORTED
         else:
@@ -746,218 +632,59 @@ class MavlinkVehicle:
         self._ack(message, message.command, result)
         self._outbox.extend(after_ack)
 
-    # Command handlers return (MAV_RESULT, messages to send after the ACK).
+    def _setpoint_context(self, now: float) -> SetpointContext:
+        p = self._state.position_ned
+        return SetpointContext(
+            self._ap, (float(p[0]), float(p[1]), float(p[2])), self._state.yaw, self.config.home, now,
+            self._params.get("WPNAV_SPEED_UP") / 100.0 if not self._is_px4 else 2.5,
+            self._params.get("WPNAV_SPEED_DN") / 100.0 if not self._is_px4 else 1.5,
+        )  # fmt: skip
 
-    def _cmd_arm_disarm(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        action, force_code = params[0], params[1]
-        if not math.isfinite(action) or round(action) not in (0, 1):
-            self._text(_SEVERITY_CRITICAL, f"Unsupported ARM_DISARM param: {action:.3f}")
-            return mavlink2.MAV_RESULT_UNSUPPORTED, []
-        forced = math.isfinite(force_code) and round(force_code) == FORCE_MAGIC
-        if round(action) == 1:
-            if self._armed:
-                return mavlink2.MAV_RESULT_ACCEPTED, []
-            problem = self._arming_problem(now)
-            if problem is not None:
-                self._text(_SEVERITY_CRITICAL, problem)
-                return self._refused(), []
-            self._arm(now)
-            return mavlink2.MAV_RESULT_ACCEPTED, []
-        if not self._armed:
-            return mavlink2.MAV_RESULT_ACCEPTED, []
-        if not self._state.landed and not forced:
-            text = "Disarming denied: not landed" if self._is_px4 else "Disarm: vehicle is flying"
-            self._text(_SEVERITY_CRITICAL, text)
-            return self._refused(), []
-        self._disarm("Disarmed by external command" if self._is_px4 else "Disarming motors")
-        return mavlink2.MAV_RESULT_ACCEPTED, []
-
-    def _cmd_takeoff(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        altitude = params[6]
-        if self._is_px4:
-            minimum = self._params.get("MIS_TAKEOFF_ALT")
-            height = altitude - self.config.home.altitude_m if math.isfinite(altitude) else minimum
-            if height < minimum:
-                if math.isfinite(altitude):
-                    self._text(
-                        _SEVERITY_WARNING, f"Using minimum takeoff altitude: {minimum:.2f} m"
-                    )
-                height = minimum
-            if not self._state.landed and self._state.height >= height:
-                self._text(_SEVERITY_WARNING, "Already higher than takeoff altitude")
-                return self._request_mode(mode_by_name(self._ap, "AUTO.LOITER"), "Hold", now), []
-            self._enter_mode(mode_by_name(self._ap, "AUTO.TAKEOFF"))
-            self._takeoff_height = height
-            return mavlink2.MAV_RESULT_ACCEPTED, []
-        problem = None
-        if self._mode.behaviour is not Behaviour.GUIDED:
-            problem = f"Takeoff refused: {self._mode.name} (use GUIDED)"
-        elif not self._armed:
-            problem = "Takeoff refused: not armed"
-        elif not self._state.landed:
-            problem = "Takeoff refused: already flying"
-        elif not math.isfinite(altitude) or altitude <= 0.0:
-            problem = "Takeoff refused: altitude must be > 0"
-        if problem is not None:
-            self._text(_SEVERITY_WARNING, problem)
-            return mavlink2.MAV_RESULT_FAILED, []
-        self._setpoint = None
-        self._takeoff_height = float(altitude)
-        return mavlink2.MAV_RESULT_ACCEPTED, []
-
-    def _cmd_land(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        if self._is_px4:
-            self._text(_SEVERITY_INFO, "Landing at current position")
-            return self._request_mode(mode_by_name(self._ap, "AUTO.LAND"), "Land", now), []
-        return self._request_mode(mode_by_name(self._ap, "LAND"), "LAND", now), []
-
-    def _cmd_do_set_mode(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        base, custom, sub = params[0], params[1], params[2]
-        if not all(math.isfinite(v) and 0.0 <= v < 2.0**32 for v in (base, custom)):
-            return mavlink2.MAV_RESULT_DENIED, []
-        base_mode, number = int(base), int(custom)
-        if self._is_px4:
-            sub_mode = int(sub) if math.isfinite(sub) and 0.0 <= sub < 256.0 else 0
-            if not 0 <= number < 256:
-                return mavlink2.MAV_RESULT_DENIED, []
-            number = (number << 16) | (sub_mode << 24)
-        return self._set_mode(base_mode, number, now), []
-
-    def _cmd_set_message_interval(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        message_id, interval = params[0], params[1]
-        if not (math.isfinite(message_id) and math.isfinite(interval)):
-            return mavlink2.MAV_RESULT_DENIED, []
-        message_id = int(message_id)
-        if message_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
-            # Not negotiable (PX4 refuses too): one client must not silence the vehicle for all.
-            return mavlink2.MAV_RESULT_DENIED, []
-        if message_id not in STREAMABLE:
-            return mavlink2.MAV_RESULT_FAILED, []
-        if interval < 0:
-            rate = 0.0
-        elif interval == 0:
-            rate = self._default_rates.get(message_id, 0.0)
-        else:
-            rate = min(1e6 / interval, MAX_STREAM_RATE_HZ)
-        streams = self._streams()
-        streams.rates[message_id] = rate
-        streams.next_due[message_id] = self._time
-        return mavlink2.MAV_RESULT_ACCEPTED, []
-
-    def _cmd_get_message_interval(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        if not math.isfinite(params[0]):
-            return mavlink2.MAV_RESULT_DENIED, []
-        message_id = int(params[0])
-        if message_id not in STREAMABLE:
-            interval = 0
-        else:
-            rate = self._streams().rates.get(message_id, 0.0)
-            # interval_us is an int32: a very slow stream reports the longest interval it holds
-            interval = min(int(round(1e6 / rate)), 2**31 - 1) if rate > 0.0 else -1
-        reply = mavlink2.MAVLink_message_interval_message(message_id & 0xFFFF, interval)
-        return mavlink2.MAV_RESULT_ACCEPTED, [reply]
-
-    def _cmd_request_message(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        if not math.isfinite(params[0]):
-            return mavlink2.MAV_RESULT_DENIED, []
-        message_id = int(params[0])
-        if message_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return mavlink2.MAV_RESULT_ACCEPTED, [autopilot_version(self._ap, self.system_id)]
-        if message_id in STREAMABLE:
-            return mavlink2.MAV_RESULT_ACCEPTED, [build_stream_message(message_id, self._context())]
-        return mavlink2.MAV_RESULT_FAILED, []
-
-    def _cmd_request_capabilities(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        return mavlink2.MAV_RESULT_ACCEPTED, [autopilot_version(self._ap, self.system_id)]
-
-    def _cmd_get_home_position(
-        self, params: tuple[float, ...], now: float
-    ) -> tuple[int, list[mavlink2.MAVLink_message]]:
-        return mavlink2.MAV_RESULT_ACCEPTED, [home_position(self._context())]
-
-    def _on_set_position_target_local_ned(
-        self, message: mavlink2.MAVLink_message, now: float
-    ) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
+    def _on_set_position_target(self, message: mavlink2.MAVLink_message, now: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT and SET_ATTITUDE_TARGET."""
+        if not self._addressed(message):
             return
-        setpoint = parse_velocity_setpoint(message, self._ap, self._state.yaw, now)
-        if setpoint is None:
+        decode = {
+            "SET_POSITION_TARGET_LOCAL_NED": decode_local_ned,
+            "SET_POSITION_TARGET_GLOBAL_INT": decode_global_int,
+            "SET_ATTITUDE_TARGET": decode_attitude_target,
+        }[message.get_type()]
+        if not self._is_px4 and self._mode.behaviour is not Behaviour.GUIDED:
+            self.counters.setpoints_ignored += 1  # ArduPilot: only GUIDED reads them
+            return
+        decoded = decode(message, self._setpoint_context(now))
+        if decoded.text is not None:
+            self._text(mavlink2.MAV_SEVERITY_CRITICAL, decoded.text)
+        if decoded.stop:
+            self.counters.setpoints_ignored += 1
+            self._hold_position(now)
+            return
+        if decoded.target is None:
             self.counters.setpoints_ignored += 1
             return
         if self._is_px4:
-            self._last_setpoint_time = now
-            self._setpoint = setpoint
-            return
-        if self._mode.behaviour is not Behaviour.GUIDED:
-            self.counters.setpoints_ignored += 1
-            return
-        if self._takeoff_height is not None:  # a velocity target ends the guided takeoff
-            self._takeoff_height = None
-            self._hold_height = self._state.height
-        self._setpoint = setpoint
-
-    def _param_value(self, name: str) -> mavlink2.MAVLink_message:
-        return mavlink2.MAVLink_param_value_message(
-            name.encode("ascii"),
-            self._params.encode(name),
-            int(self._params.spec(name).param_type),
-            len(self._params),
-            self._params.index(name),
-        )
-
-    @staticmethod
-    def _param_name(raw: str | bytes) -> str:
-        if isinstance(raw, bytes):
-            raw = raw.split(b"\0", 1)[0].decode("ascii", errors="replace")
-        return raw.split("\0", 1)[0]
+            self._last_setpoint_time = now  # any setpoint is offboard proof of life
+        self._set_guided_target(decoded.target, now)
 
     def _on_param_request_list(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
-            return
-        for name in self._params.names:
-            self._send(self._param_value(name))
+        if self._addressed(message):
+            self._outbox.extend(self._params.value_messages())
 
     def _on_param_request_read(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
+        if not self._addressed(message):
             return
-        if message.param_index >= 0:
-            name = self._params.name_at(message.param_index)
-        else:
-            name = self._param_name(message.param_id)
-        if name is not None and name in self._params:
-            self._send(self._param_value(name))
+        reply = self._params.read_request(message.param_id, message.param_index)
+        if reply is not None:
+            self._send(reply)
 
     def _on_param_set(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
+        if not self._addressed(message):
             return
-        name = self._param_name(message.param_id)
-        if name not in self._params:
-            return
-        value = self._params.decode(name, message.param_value)
-        problem = self._params.set(name, value)
+        name, problem, reply = self._params.set_request(message.param_id, message.param_value)
         if problem is not None:
-            self._text(_SEVERITY_WARNING, f"Param {name} not set: {problem}")
-        self._send(self._param_value(name))
+            self._text(mavlink2.MAV_SEVERITY_WARNING, f"Param {name} not set: {problem}")
+        if reply is not None:
+            self._send(reply)
 
     def _on_ping(self, message: mavlink2.MAVLink_message, now: float) -> None:
         if message.target_system != 0 or message.target_component != 0:
@@ -975,32 +702,62 @@ class MavlinkVehicle:
         self._send(mavlink2.MAVLink_timesync_message(now_ns, message.ts1))
 
     def _on_request_data_stream(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
+        if not self._addressed(message):
             return
         stream = message.req_stream_id
         if stream == mavlink2.MAV_DATA_STREAM_ALL:
             ids = tuple(mid for group in _DATA_STREAM_GROUPS.values() for mid in group)
         else:
             ids = _DATA_STREAM_GROUPS.get(stream, ())
+        ids = tuple(mid for mid in ids if mid in streamable(self._ap))
         rate = float(message.req_message_rate) if message.start_stop else 0.0
         streams = self._streams()
         for message_id in ids:
             streams.rates[message_id] = min(rate, MAX_STREAM_RATE_HZ)
             streams.next_due[message_id] = self._time
 
-    def _on_mission_request_list(self, message: mavlink2.MAVLink_message, now: float) -> None:
-        if not self._for_us(message.target_system, message.target_component):
-            self.counters.not_for_us += 1
+    def _on_mission_message(self, message: mavlink2.MAVLink_message, now: float) -> None:
+        """The mission protocol of the message's ``mission_type`` (0 in a MAVLink 1 frame)."""
+        if not self._addressed(message):
             return
-        mission_type = message.mission_type  # 0 (mission) in a MAVLink 1 frame
-        source = (message.get_srcSystem(), message.get_srcComponent())
-        if mission_type in _MISSION_TYPES:
-            # Nothing stored: the download ends here, the GCS need not request items.
-            self._send(mavlink2.MAVLink_mission_count_message(*source, 0, mission_type))
-        else:
+        kind = message.get_type()
+        protocol = self._missions.get(message.mission_type)
+        if protocol is None:
+            source = (message.get_srcSystem(), message.get_srcComponent())
             self._send(
                 mavlink2.MAVLink_mission_ack_message(
-                    *source, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type
+                    *source, mavlink2.MAV_MISSION_UNSUPPORTED, message.mission_type
                 )
             )
+            return
+        if kind == "MISSION_REQUEST_LIST":
+            protocol.handle_request_list(message)
+        elif kind == "MISSION_COUNT":
+            protocol.handle_count(message, now)
+        elif kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
+            protocol.handle_item(message, now)
+        elif kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+            protocol.handle_request(message)
+        elif kind == "MISSION_CLEAR_ALL":
+            protocol.handle_clear_all(message)
+
+    def _on_mission_set_current(self, message: mavlink2.MAVLink_message, now: float) -> None:
+        if self._addressed(message) and not self._set_mission_current(int(message.seq)):
+            self._text(mavlink2.MAV_SEVERITY_WARNING, f"Mission item {message.seq} does not exist")
+
+    def _on_file_transfer(self, message: mavlink2.MAVLink_message, now: float) -> None:
+        if message.target_network != 0 or not self._addressed(message):
+            return
+        for payload in self._ftp.handle(message):
+            self._send(
+                mavlink2.MAVLink_file_transfer_protocol_message(
+                    0, message.get_srcSystem(), message.get_srcComponent(), list(payload)
+                )
+            )
+
+    def _on_setup_signing(self, message: mavlink2.MAVLink_message, now: float) -> None:
+        """ArduPilot ``handle_setup_signing``: store and use the key at once (the message
+        got here signed with the current key, or signing was off)."""
+        if not self._addressed(message):
+            return
+        self._signing.set_key(bytes(message.secret_key), int(message.initial_timestamp))

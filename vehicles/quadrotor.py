@@ -16,6 +16,11 @@ body simulation:
   whose gain comes from :func:`control.dlqr` on the discretised vertical loop; the
   climb-rate command is always clipped to ``[-max_descent_rate, max_climb_rate]``;
 * yaw follows a target angle (proportional, rate limited) or a yaw-rate command;
+* instead of a velocity, the horizontal axes may be given an acceleration, the
+  attitude loop's input: the tilt it needs (``atan(a / g)``) is clipped to
+  ``max_tilt`` and the acceleration reaches it through a first-order lag
+  (``attitude_time_constant``), the velocity integrating it up to
+  ``max_horizontal_speed``;
 * the vehicle starts landed; it lifts off only when armed and asked to climb,
   touches down when it reaches the ground while not climbing, and falls under
   gravity if disarmed in the air.
@@ -96,6 +101,10 @@ class QuadrotorParams:
     """LQR state weight on the climb rate (s^2/m^2)."""
     climb_command_weight: float = 1.0
     """LQR input weight on the climb-rate command (s^2/m^2)."""
+    max_tilt: float = math.radians(30.0)
+    """Largest lean angle of the attitude loop (rad; ArduPilot ANGLE_MAX 30 deg)."""
+    attitude_time_constant: float = 0.15
+    """Time constant of the tilt (horizontal acceleration) response (s)."""
     touchdown_height: float = 0.02
     """Height (m) at or below which a vehicle that is not climbing is on the ground."""
     gravity: float = 9.80665
@@ -114,6 +123,8 @@ class QuadrotorParams:
             "land_descent_rate",
             "max_yaw_rate",
             "yaw_time_constant",
+            "max_tilt",
+            "attitude_time_constant",
             "altitude_error_weight",
             "climb_command_weight",
             "touchdown_height",
@@ -126,6 +137,8 @@ class QuadrotorParams:
         object.__setattr__(self, "climb_rate_weight", weight)
         if self.dt > 0.1:
             raise ValueError(f"{owner}.dt must be <= 0.1 s, got {self.dt!r}")
+        if self.max_tilt >= math.radians(80.0):
+            raise ValueError(f"{owner}.max_tilt must be < 80 deg, got {self.max_tilt!r} rad")
         if self.land_descent_rate > self.max_descent_rate:
             raise ValueError(
                 f"{owner}.land_descent_rate must be <= max_descent_rate "
@@ -217,8 +230,10 @@ class QuadrotorCommand:
     """Setpoint for one model step.
 
     ``yaw`` (rad) is a target heading; when it is ``None`` the vehicle turns at
-    ``yaw_rate`` (rad/s, zero holds the heading).  ``armed`` False stops the
-    motors: on the ground the vehicle stays put, in the air it falls.
+    ``yaw_rate`` (rad/s, zero holds the heading).  ``acceleration_ne`` (m/s^2),
+    when given, replaces ``velocity_ne``: the attitude loop tilts for it.
+    ``armed`` False stops the motors: on the ground the vehicle stays put, in the
+    air it falls.
     """
 
     velocity_ne: tuple[float, float] = (0.0, 0.0)
@@ -228,9 +243,26 @@ class QuadrotorCommand:
     yaw: float | None = None
     yaw_rate: float = 0.0
     armed: bool = True
+    acceleration_ne: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        if self.acceleration_ne is not None:
+            try:
+                a_n, a_e = self.acceleration_ne
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{owner}.acceleration_ne must be a pair (north, east), "
+                    f"got {self.acceleration_ne!r}"
+                ) from None
+            object.__setattr__(
+                self,
+                "acceleration_ne",
+                (
+                    _check_finite(owner, "acceleration_ne[0]", a_n),
+                    _check_finite(owner, "acceleration_ne[1]", a_e),
+                ),
+            )
         try:
             north, east = self.velocity_ne
         except (TypeError, ValueError):
@@ -270,6 +302,7 @@ class QuadrotorModel:
         horizontal = control.c2d(control.ss([[-1.0 / tau]], [[1.0 / tau]], [[1.0]], [[0.0]]), p.dt)
         self._vel_decay = float(horizontal.A[0, 0])
         self._vel_gain = float(horizontal.B[0, 0])
+        self._tilt_gain = 1.0 - math.exp(-p.dt / p.attitude_time_constant)
 
         tau_z = p.vertical_time_constant
         vertical = control.c2d(
@@ -320,7 +353,10 @@ class QuadrotorModel:
         if not command.armed:
             return self._free_fall(state)
 
-        velocity_h = self._horizontal_velocity(state.velocity_ned[:2], command.velocity_ne)
+        if command.acceleration_ne is not None:
+            velocity_h = self._tilted_velocity(state, command.acceleration_ne)
+        else:
+            velocity_h = self._horizontal_velocity(state.velocity_ned[:2], command.velocity_ne)
         height, climb = self._vertical(state, command)
         position_h = state.position_ned[:2] + 0.5 * (state.velocity_ned[:2] + velocity_h) * p.dt
         yaw_rate = self._yaw_rate(state.yaw, command)
@@ -359,6 +395,21 @@ class QuadrotorModel:
         if change_norm > max_change:
             change *= max_change / change_norm
         return velocity + change
+
+    def _tilted_velocity(self, state: QuadrotorState, command: tuple[float, float]) -> np.ndarray:
+        """The attitude loop: acceleration toward the commanded one (tilt clipped), integrated."""
+        p = self.params
+        target = np.array(command, dtype=np.float64)
+        limit = p.gravity * math.tan(p.max_tilt)
+        norm = float(np.hypot(target[0], target[1]))
+        if norm > limit:
+            target *= limit / norm
+        accel = state.acceleration_ned[:2] + self._tilt_gain * (target - state.acceleration_ned[:2])
+        velocity = state.velocity_ned[:2] + accel * p.dt
+        speed = float(np.hypot(velocity[0], velocity[1]))
+        if speed > p.max_horizontal_speed:
+            velocity *= p.max_horizontal_speed / speed
+        return velocity
 
     def _vertical(self, state: QuadrotorState, command: QuadrotorCommand) -> tuple[float, float]:
         p = self.params
