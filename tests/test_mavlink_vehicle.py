@@ -9,7 +9,6 @@ from __future__ import annotations
 import ast
 import math
 import struct
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -17,6 +16,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.mavlink_harness import (
+    CUSTOM,
+    POSITION_ONLY,
+    VELOCITY_YAW,
+    VELOCITY_YAW_RATE,
+    Harness,
+    ap_airborne,
+    px4_airborne,
+)
 from vehicles.flight_modes import Autopilot, PX4Main, PX4Sub, boot_mode, px4_custom_mode
 from vehicles.geo import HomeLocation
 from vehicles.mavlink_telemetry import (
@@ -32,112 +40,6 @@ TEMPORARILY_REJECTED = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED = mavlink2.MAV_RESULT_DENIED
 UNSUPPORTED = mavlink2.MAV_RESULT_UNSUPPORTED
 FAILED = mavlink2.MAV_RESULT_FAILED
-
-VELOCITY_ONLY = 0b110111000111
-VELOCITY_YAW = 0b100111000111
-VELOCITY_YAW_RATE = 0b010111000111
-POSITION_ONLY = 0b110111111000
-CUSTOM = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-
-
-class Harness:
-    """A ground station talking to one in-process vehicle on a simulated clock."""
-
-    def __init__(self, autopilot: Autopilot, **config: object) -> None:
-        self.vehicle = MavlinkVehicle(VehicleConfig(autopilot=autopilot, **config))
-        self.gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
-        self.time = 0.0
-        self.received: list[mavlink2.MAVLink_message] = []
-
-    def decode(self, frames: list[bytes]) -> list[mavlink2.MAVLink_message]:
-        parser = mavlink2.MAVLink(None)
-        messages = []
-        for frame in frames:
-            messages.extend(parser.parse_buffer(frame) or [])
-        assert all(m.get_type() != "BAD_DATA" for m in messages)
-        for message in messages:
-            assert message.get_srcSystem() == self.vehicle.system_id
-        self.received.extend(messages)
-        return messages
-
-    def send(self, message: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
-        return self.decode(self.vehicle.receive(message.pack(self.gcs), self.time))
-
-    def command(self, command: int, *params: float, target: int = 1) -> mavlink2.MAVLink_message:
-        padded = list(params) + [0.0] * (7 - len(params))
-        replies = self.send(self.gcs.command_long_encode(target, 1, command, 0, *padded))
-        acks = [m for m in replies if m.get_type() == "COMMAND_ACK"]
-        assert len(acks) == 1, replies
-        assert acks[0].command == command
-        assert (acks[0].target_system, acks[0].target_component) == (255, 190)
-        return acks[0]
-
-    def texts(self, replies: list[mavlink2.MAVLink_message]) -> list[str]:
-        return [m.text for m in replies if m.get_type() == "STATUSTEXT"]
-
-    def run(
-        self,
-        duration: float,
-        setpoint: Callable[[], mavlink2.MAVLink_message] | None = None,
-        rate_hz: float = 20.0,
-    ) -> list[mavlink2.MAVLink_message]:
-        messages: list[mavlink2.MAVLink_message] = []
-        end = self.time + duration
-        while self.time < end - 1e-9:
-            self.time = min(end, self.time + 1.0 / rate_hz)
-            if setpoint is not None:
-                messages.extend(self.send(setpoint()))
-            messages.extend(self.decode(self.vehicle.step(self.time)))
-        return messages
-
-    def velocity(
-        self, north: float, east: float, down: float = 0.0, mask: int = VELOCITY_ONLY, **kw: float
-    ) -> Callable[[], mavlink2.MAVLink_message]:
-        nan = math.nan
-        yaw, yaw_rate = kw.get("yaw", nan), kw.get("yaw_rate", nan)
-        frame = int(kw.get("frame", mavlink2.MAV_FRAME_LOCAL_NED))
-        return lambda: self.gcs.set_position_target_local_ned_encode(
-            0, 1, 1, frame, mask, nan, nan, nan, north, east, down, nan, nan, nan, yaw, yaw_rate
-        )
-
-    def ap_mode(self, number: int) -> mavlink2.MAVLink_message:
-        return self.command(mavlink2.MAV_CMD_DO_SET_MODE, CUSTOM, number)
-
-    def px4_mode(self, main: int, sub: int = 0) -> mavlink2.MAVLink_message:
-        return self.command(mavlink2.MAV_CMD_DO_SET_MODE, CUSTOM, main, sub)
-
-    def arm(self, arm: bool = True, force: bool = False) -> mavlink2.MAVLink_message:
-        return self.command(
-            mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0, 21196.0 if force else 0.0
-        )
-
-    def takeoff(self, altitude: float) -> mavlink2.MAVLink_message:
-        return self.command(mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, altitude)
-
-    def last(self, kind: str) -> mavlink2.MAVLink_message:
-        return next(m for m in reversed(self.received) if m.get_type() == kind)
-
-
-def ap_airborne(height: float = 3.0, **config: object) -> Harness:
-    h = Harness(Autopilot.ARDUPILOT, **config)
-    h.run(0.5)
-    assert h.ap_mode(4).result == ACCEPTED
-    assert h.arm().result == ACCEPTED
-    assert h.takeoff(height).result == ACCEPTED
-    h.run(6.0)
-    assert h.vehicle.state.height == pytest.approx(height, abs=0.1)
-    return h
-
-
-def px4_airborne(**config: object) -> Harness:
-    h = Harness(Autopilot.PX4, **config)
-    h.run(0.5)
-    assert h.arm().result == ACCEPTED
-    assert h.takeoff(math.nan).result == ACCEPTED
-    h.run(6.0)
-    assert h.vehicle.mode.name == "AUTO.LOITER"
-    return h
-
 
 # ---------------------------------------------------------------------- configuration
 

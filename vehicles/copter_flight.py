@@ -169,6 +169,8 @@ class CopterFlight:
         if behaviour in (Behaviour.AUTO, Behaviour.RTL) and self._nav_landing:
             return self._landing_command(target)
         if target is None:
+            if behaviour is Behaviour.GUIDED and self._yaw_override is not None:
+                yaw = self._yaw_override  # CONDITION_YAW while holding
             return QuadrotorCommand(
                 height=0.0 if self._state.landed else self._hold_height, yaw=yaw
             )
@@ -193,6 +195,8 @@ class CopterFlight:
     def _on_touchdown(self, now: float) -> None:
         self._landed_since = now
         self._hold_height = 0.0
+        if self._nav_landing and self._mode.behaviour in (Behaviour.AUTO, Behaviour.RTL):
+            self._run_navigator()  # the land item completes at touchdown, before a disarm
         if not self._is_px4:
             self._target = None
 

@@ -257,13 +257,14 @@ def _orbit_command(target: Orbit, state: QuadrotorState, limits: Limits) -> Quad
         target.velocity * tan_n + radial * out_n,
         target.velocity * tan_e + radial * out_e,
     )
+    turn = target.velocity / max(target.radius, 1e-6)  # rad/s about the centre, clockwise
     if target.yaw_behaviour == 0:
-        yaw: dict = {"yaw": math.atan2(-out_e, -out_n)}
+        yaw: dict = {"yaw": math.atan2(-out_e, -out_n), "yaw_rate": turn}
     elif target.yaw_behaviour == 1:
         yaw = {"yaw": target.initial_yaw}
     elif target.yaw_behaviour == 3:
         sign = 1.0 if target.velocity >= 0 else -1.0
-        yaw = {"yaw": math.atan2(sign * tan_e, sign * tan_n)}
+        yaw = {"yaw": math.atan2(sign * tan_e, sign * tan_n), "yaw_rate": turn}
     else:
         yaw = {"yaw": None, "yaw_rate": 0.0}
     return QuadrotorCommand(velocity_ne=velocity, height=max(0.0, target.height), **yaw)

@@ -26,9 +26,9 @@ flavours differ where their firmware differ:
   read from the AHRS home): MISSION_COUNT counts it, a download's item 0 is the current
   home, and an uploaded item 0 is stored but never flown.  PX4 numbers the first real
   item 0.
-* **MAVLink 1.** Fence and rally transfers need MAVLink 2 (ArduPilot:
-  ``mavlink2_requirement_met``, "Need mavlink2 for item transfer"); a request in a
-  MAVLink 1 frame is answered MAV_MISSION_UNSUPPORTED.
+* **MAVLink 1.** ArduPilot refuses fence and rally transfers on a link that speaks
+  MAVLink 1 (``mavlink2_requirement_met``); the emulator's links always speak MAVLink 2,
+  and a MAVLink 1 frame cannot carry ``mission_type`` (it reads 0: the mission).
 * **Clear.** MISSION_CLEAR_ALL empties the list and is acked ACCEPTED (ERROR during an
   upload).
 """
@@ -232,16 +232,6 @@ class MissionItemProtocol:
     def _ack(self, target: tuple[int, int], result: int) -> None:
         self._send(mavlink2.MAVLink_mission_ack_message(*target, result, self.mission_type))
 
-    def _needs_mavlink2(self, message: mavlink2.MAVLink_message, source: tuple[int, int]) -> bool:
-        if self.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION:
-            return False
-        if message.get_msgbuf()[:1] != b"\xfe":  # a MAVLink 2 frame
-            return False
-        if self._ap is Autopilot.ARDUPILOT:
-            self._text(mavlink2.MAV_SEVERITY_WARNING, "Need mavlink2 for item transfer")
-        self._ack(source, mavlink2.MAV_MISSION_UNSUPPORTED)
-        return True
-
     def _request(self, now: float) -> None:
         upload = self._upload
         assert upload is not None
@@ -259,8 +249,6 @@ class MissionItemProtocol:
 
     def handle_count(self, message: mavlink2.MAVLink_message, now: float) -> None:
         source = (message.get_srcSystem(), message.get_srcComponent())
-        if self._needs_mavlink2(message, source):
-            return
         if self._upload is not None and self._upload.source != source:
             self._ack(source, mavlink2.MAV_MISSION_DENIED)
             return
@@ -271,7 +259,7 @@ class MissionItemProtocol:
             self._upload = None
             return
         self._upload = _Upload(source, count, 0, [], now, now)
-        if self._ap is Autopilot.ARDUPILOT:  # mission.truncate(count): the list shrinks now
+        if self._home_slot:  # ArduPilot mission.truncate(count): the list shrinks now
             keep = max(0, count - (1 if self._home_slot else 0))
             if len(self.items) > keep:
                 self.items = self.items[:keep]
@@ -301,8 +289,8 @@ class MissionItemProtocol:
         upload.received.append(item)
         upload.last_receive = now
         upload.next_seq += 1
-        if self._ap is Autopilot.ARDUPILOT:
-            self._store_partial(upload)
+        if self._ap is Autopilot.ARDUPILOT and self.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION:
+            self._store_partial(upload)  # the fence and rally loaders write at the end
         if upload.next_seq >= upload.count:
             self._complete(now)
         else:
@@ -363,11 +351,8 @@ class MissionItemProtocol:
         self._ack(upload.source, mavlink2.MAV_MISSION_ACCEPTED)
 
     def _download_source(self, message: mavlink2.MAVLink_message) -> tuple[int, int] | None:
-        """The requester of a download, or None when the request is refused (MAVLink 1
-        for fence and rally; an upload in progress: its own requests cross, others wait)."""
+        """The requester of a download, or None when an upload is in progress (DENIED)."""
         source = (message.get_srcSystem(), message.get_srcComponent())
-        if self._needs_mavlink2(message, source):
-            return None
         if self._upload is not None:
             self._ack(source, mavlink2.MAV_MISSION_DENIED)
             return None

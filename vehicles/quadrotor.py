@@ -229,8 +229,9 @@ class VerticalMode(Enum):
 class QuadrotorCommand:
     """Setpoint for one model step.
 
-    ``yaw`` (rad) is a target heading; when it is ``None`` the vehicle turns at
-    ``yaw_rate`` (rad/s, zero holds the heading).  ``acceleration_ne`` (m/s^2),
+    ``yaw`` (rad) is a target heading, ``yaw_rate`` then its rate of change (a
+    feed-forward); when ``yaw`` is ``None`` the vehicle turns at ``yaw_rate`` (rad/s, zero
+    holds the heading).  ``acceleration_ne`` (m/s^2),
     when given, replaces ``velocity_ne``: the attitude loop tilts for it.
     ``armed`` False stops the motors: on the ground the vehicle stays put, in the
     air it falls.
@@ -428,7 +429,7 @@ class QuadrotorModel:
     def _yaw_rate(self, yaw: float, command: QuadrotorCommand) -> float:
         p = self.params
         if command.yaw is not None:
-            rate = wrap_angle(command.yaw - yaw) / p.yaw_time_constant
+            rate = wrap_angle(command.yaw - yaw) / p.yaw_time_constant + command.yaw_rate
         else:
             rate = command.yaw_rate
         return min(max(rate, -p.max_yaw_rate), p.max_yaw_rate)
