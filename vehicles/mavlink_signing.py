@@ -25,8 +25,10 @@ time): :meth:`Signing.set_unix_time`.  The key is never logged or repr'd here.
 from __future__ import annotations
 
 import hashlib
+import os
 import struct
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -34,6 +36,7 @@ __all__ = [
     "EPOCH_2015",
     "SigningCounters",
     "Signing",
+    "load_key",
     "signing_timestamp",
 ]
 
@@ -142,3 +145,22 @@ class Signing:
     def after_send(self, packer: mavlink2.MAVLink) -> None:
         """Keep one timestamp across the links: the newest any packer used."""
         self.timestamp = max(self.timestamp, packer.signing.timestamp)
+
+
+def load_key(path: str | os.PathLike[str]) -> bytes:
+    """The 32-byte key in the file at ``path``: 64 hex digits, or else a passphrase whose
+    SHA-256 is the key (what MAVProxy's ``signing setup PASSPHRASE`` uses).  Errors name
+    the file, never its contents."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as error:
+        raise ValueError(f"signing key file {str(path)!r}: {error.strerror}") from None
+    text = raw.strip()
+    if not text:
+        raise ValueError(f"signing key file {str(path)!r} is empty")
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    return hashlib.sha256(text).digest()
