@@ -2,10 +2,11 @@
 
 import json
 import threading
-import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from controllers.config import draw_priors
@@ -13,7 +14,7 @@ from controllers.tracker import CoverageTracker
 from robotarium_shim.app.experiment import run_experiment
 from robotarium_shim.app.scenario_io import load_scenario
 from robotarium_shim.backends.mavlink import MavlinkBackend, VehicleSpec, VehicleURL
-from robotarium_shim.backends.mavlink_link import LinkOptions, MavlinkError
+from robotarium_shim.backends.mavlink_link import LinkOptions, MavlinkError, StreamSchedule
 from robotarium_shim.backends.sitl_launcher import EmulatorProcesses
 from tests.paper_acceptance import assert_paper_acceptance
 from vehicles.flight_modes import Autopilot
@@ -59,11 +60,18 @@ def test_three_vehicles_take_off_track_velocity_and_land(tmp_path, autopilot):
                     backend.poses()  # the front end's call order: poses, command, advance
                     backend.command(command)
                     backend.advance()
-                return backend.poses()[:2], time.monotonic()
+                # The vehicles' own (simulated) time: a velocity per wall second would
+                # measure how busy the machine is.
+                return fleet.vehicle(2).snapshot().time_s
 
             fly(40)  # past the 0.35 s velocity lag
-            (p0, t0), (p1, t1) = fly(1), fly(60)
-            velocity = (p1 - p0) / (t1 - t0)
+            t0 = fly(0)
+            p0 = np.array([fleet.vehicle(s).snapshot().state.position_ned[:2] for s in (1, 2, 3)])
+            t1 = fly(60)
+            p1 = np.array([fleet.vehicle(s).snapshot().state.position_ned[:2] for s in (1, 2, 3)])
+            velocity = ((p1 - p0) / (t1 - t0))[
+                :, ::-1
+            ].T  # NED (north, east) -> arena (east, north)
             np.testing.assert_allclose(velocity, command, atol=0.03)
             assert backend.lost() == ()
         finally:
@@ -97,65 +105,56 @@ def test_the_tlog_goes_on_until_the_vehicle_reports_disarmed(tmp_path, autopilot
     assert disarm in texts
 
 
-def message_id(datagram: bytes) -> int | None:
-    """Message id of a MAVLink 2 or 1 frame (None for anything else)."""
-    if len(datagram) >= 10 and datagram[0] == 0xFD:
-        return int.from_bytes(datagram[7:10], "little")
-    if len(datagram) >= 6 and datagram[0] == 0xFE:
-        return datagram[5]
-    return None
+def run_schedule(rate: float, wake_late, duration: float) -> tuple[list[float], list[float]]:
+    """Drive a StreamSchedule with a fake clock: the thread sleeps as it asks, then wakes
+    ``wake_late(n)`` seconds late (a busy control loop holding the interpreter), and the
+    sends take 2 ms.  Returns the times of the setpoints and heartbeats sent."""
+    clock = 100.0
+    schedule = StreamSchedule(rate, clock)
+    setpoints, heartbeats = [], []
+    n = 0
+    while clock < 100.0 + duration:
+        clock += schedule.wait(clock) + wake_late(n)
+        n += 1
+        setpoint, heartbeat = schedule.due(clock)
+        if setpoint:
+            setpoints.append(clock - 100.0)
+        if heartbeat:
+            heartbeats.append(clock - 100.0)
+        clock += 0.002
+    return setpoints, heartbeats
 
 
-def record_arrivals(vehicle, wanted: int) -> list[float]:
-    """Wall-clock times at which the emulated ``vehicle`` receives messages with id ``wanted``."""
-    arrivals: list[float] = []
+@settings(max_examples=40, deadline=None)
+@given(
+    lateness=st.lists(st.floats(0.0, 0.85), min_size=1, max_size=50),
+    rate=st.sampled_from([10.0, 20.0, 50.0]),
+)
+def test_setpoints_keep_their_rate_next_to_a_busy_control_loop(lateness, rate) -> None:
+    """LinkOptions.setpoint_rate as scheduled while every wake-up comes late by up to 85 % of
+    a period (``lateness``: fractions of it): setpoint n goes out within the lateness of
+    start + n / rate, so over 20 s the count is the rate's, nothing drifts and no period is
+    lost (a sleep of one period after the work gave 18.7 Hz instead of 20 here)."""
+    period = 1.0 / rate
+    delays = [f * period for f in lateness]
+    setpoints, heartbeats = run_schedule(rate, lambda n: delays[n % len(delays)], 20.0)
+    late = max(delays) + 0.002
+    assert len(setpoints) == pytest.approx(20.0 * rate, abs=1)
+    for n, at in enumerate(setpoints):
+        assert n * period - 1e-9 <= at <= n * period + late + 1e-9  # on the grid: no drift
+    assert len(heartbeats) == pytest.approx(20.0, abs=1)
 
-    def tap(mav) -> None:
-        receive_links = mav.receive_links
 
-        def recording(datagram, now, link):
-            if message_id(datagram) == wanted:
-                arrivals.append(time.monotonic())
-            return receive_links(datagram, now, link)
-
-        mav.receive_links = recording
-
-    vehicle.inspect(tap)
-    return arrivals
-
-
-def test_setpoints_arrive_at_the_documented_rate_next_to_a_busy_control_loop(tmp_path):
-    """LinkOptions.setpoint_rate (20 Hz) as the vehicle receives it while another thread keeps
-    the interpreter busy, as the controller does during a run (a sleep(period) after the work
-    gave 18.4-18.7 Hz here; no load at all hides it: 19.9 Hz)."""
-    setpoint = mavutil.mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
-    stop = threading.Event()
-
-    def control_loop() -> None:  # pure Python: holds the GIL between switch intervals
-        x = 0
-        while not stop.is_set():
-            for i in range(1000):
-                x += i * i
-
-    with SitlFleet(SitlOptions(count=1, base_port=0, speedup=4.0)) as fleet:
-        arrivals = record_arrivals(fleet.vehicle(1), setpoint)
-        backend = MavlinkBackend(
-            [VehicleSpec(fleet.endpoint(1), (0.0, 0.0), 1)], log_dir=tmp_path, options=FAST
-        )
-        busy = threading.Thread(target=control_loop, daemon=True)
-        try:
-            busy.start()
-            time.sleep(0.3)
-            first = len(arrivals)
-            time.sleep(2.0)
-            window = np.array(arrivals[first:])
-        finally:
-            stop.set()
-            busy.join()
-            backend.close()
-    rate = (len(window) - 1) / (window[-1] - window[0])
-    assert rate == pytest.approx(FAST.setpoint_rate, rel=0.05)
-    assert np.diff(window).max() < 0.1
+def test_a_stalled_stream_skips_the_missed_periods_instead_of_bursting() -> None:
+    """Held up for 0.5 s (20 Hz: 10 periods), the stream resumes on its grid with one
+    setpoint, not ten at once."""
+    stall = {40: 0.5}
+    setpoints, _ = run_schedule(20.0, lambda n: stall.get(n, 0.0), 5.0)
+    gaps = np.diff(setpoints)
+    assert max(gaps) == pytest.approx(0.55, abs=0.01)  # one gap, the stall
+    assert min(gaps) == pytest.approx(0.05, abs=0.003)  # never two at once
+    assert len(setpoints) == pytest.approx(5.0 * 20 - 10, abs=1)  # the stalled periods skipped
+    assert all(abs(t / 0.05 - round(t / 0.05)) < 0.05 for t in setpoints)  # still on the grid
 
 
 @pytest.mark.slow  # real-time or heavy: moved to the slow tier to keep the fast one short
@@ -245,15 +244,21 @@ def test_ctrl_c_lands_every_vehicle_and_keeps_the_log(tmp_path, monkeypatch):
 def test_killing_one_emulator_mid_run_the_run_continues(tmp_path):
     with EmulatorProcesses(3) as emulators:
         urls = [VehicleURL(emulators.url(k)) for k in (1, 2, 3)]
-        killer = threading.Timer(12.0, emulators.kill, args=(2,))  # robot 4, after take-off
+        killed = threading.Event()
+
+        def kill() -> None:
+            emulators.kill(2)
+            killed.set()
+
+        killer = threading.Timer(12.0, kill)  # robot 4, after take-off
         killer.start()
         try:
-            t0 = time.monotonic()
             m = run_experiment(load_scenario("paper"), tmp_path, steps=600, backend="mixed",
                                backend_options={"vehicles": urls}, progress=False).metrics  # fmt: skip
+            ended_after_the_kill = killed.is_set()
         finally:
             killer.cancel()
-    assert time.monotonic() - t0 > 12.0
+    assert ended_after_the_kill  # the vehicle died during the run, not after it
     assert m["completed"] is True and m["steps"] == 600
     assert m["lost_robots"] == [3]  # robot 4 (index 3)
     assert m["collisions"] == 0 and m["min_pairwise_distance"] >= 0.58
@@ -307,3 +312,70 @@ def test_a_robotarium_script_drives_a_mixed_team_by_name(tmp_path):
         assert (
             fleet.vehicle(1).snapshot().landed_state == mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND
         )
+
+
+def test_a_mavlink_run_reports_its_progress_on_stderr(tmp_path, capfd) -> None:
+    """Connecting, arming, taking off and landing each say so in a short stderr line (about
+    20 s of silence before); without progress, nothing."""
+    from robotarium_shim.backends.mavlink import flown_backend
+
+    poses = np.array([[0.0], [0.0], [np.pi / 2]])
+    with SitlFleet(SitlOptions(count=1, base_port=0, speedup=4.0)) as fleet:
+        for progress in (True, False):
+            backend = flown_backend(poses, 0.033, [0], [fleet.endpoint(1)], log_dir=tmp_path,
+                                    link_options=FAST, unicycle_commands=False,
+                                    progress=progress)  # fmt: skip
+            started = capfd.readouterr().err
+            backend.close()
+            landed = capfd.readouterr().err
+            if not progress:
+                assert started == landed == ""
+                continue
+            lines = started.splitlines()
+            assert all(line.startswith("hetcov: mavlink: ") for line in lines)
+            assert "connecting to 1 vehicle" in lines[0] and "1 vehicle ready" in lines[-1]
+            assert any("ArduPilot copter" in line for line in lines)
+            assert any("arming and taking off to 1 m" in line for line in lines)
+            assert any("airborne at" in line for line in lines)
+            assert "landing" in landed and "landed and disarmed" in landed
+
+
+def test_the_emulators_say_when_they_start_and_are_ready() -> None:
+    lines: list[str] = []
+    with EmulatorProcesses(1, report=lines.append):
+        pass
+    assert lines == ["starting 1 MAVLink emulator", "1 emulator ready"]
+
+
+@pytest.mark.parametrize("progress", [True, False])
+def test_run_experiment_hands_its_progress_flag_to_the_mavlink_backends(
+    tmp_path, monkeypatch, progress
+):
+    """`hetcov run --quiet` (progress=False) silences the MAVLink start-up and landing lines."""
+    import robotarium_shim.app.experiment as experiment
+
+    seen = {}
+
+    def fake_backend(name, poses, time_step, **options):
+        seen.update(options)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(experiment, "create_backend", fake_backend)
+    with pytest.raises(RuntimeError, match="stop here"):
+        run_experiment(
+            load_scenario("paper"), tmp_path, steps=2, backend="mixed", progress=progress
+        )
+    assert seen["progress"] is progress
+
+
+def test_every_sitl_option_has_help_text() -> None:
+    import argparse
+
+    from vehicles.sitl import build_parser
+
+    missing = [
+        action.option_strings[0]
+        for action in build_parser()._actions
+        if not action.help or action.help == argparse.SUPPRESS
+    ]
+    assert missing == []

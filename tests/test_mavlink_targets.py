@@ -18,7 +18,7 @@ from tests.mavlink_harness import (
     position_target,
     px4_airborne,
 )
-from vehicles.flight_modes import Autopilot, PX4Main, PX4Sub
+from vehicles.flight_modes import Autopilot, PX4Main
 from vehicles.geo import HomeLocation
 from vehicles.rover import RoverParams
 

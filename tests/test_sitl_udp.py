@@ -24,6 +24,7 @@ import pytest
 from tests.mavlink_fuzz import MessageFuzzer
 from tests.mavlink_gcs_client import GcsClient, fly_all, free_udp_port_block, mavlink
 from vehicles.flight_modes import Autopilot, PX4Main, PX4Sub, px4_custom_mode
+from vehicles.mavlink_config import StreamRates
 from vehicles.sitl import SitlFleet, SitlOptions, main, port_for
 
 SPEEDUP = 8.0
@@ -173,18 +174,15 @@ def test_px4_offboard_loss_holds_then_lands(clients) -> None:
         start_velocity_control([client], Autopilot.PX4, [(1.0, 0.0, 0.0)])
         fly_all([client], 1.0, [(1.0, 0.0, 0.0)])
         assert client.last["HEARTBEAT"].custom_mode == px4_mode(PX4Main.OFFBOARD)
-        stopped = time.monotonic()
+        # Hold comes first, then (COM_FAIL_ACT_T later: checked on simulated time in
+        # tests/test_mavlink_vehicle.py) the landing.
         client.wait(
-            "HEARTBEAT", 2.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LOITER)
+            "HEARTBEAT", 5.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LOITER)
         )
-        hold_seen = time.monotonic() - stopped
         assert any("Failsafe" in text for text in client.texts)
         client.wait(
-            "HEARTBEAT", 3.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LAND)
+            "HEARTBEAT", 5.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LAND)
         )
-        land_seen = time.monotonic() - stopped
-        # Hold comes first and lasts COM_FAIL_ACT_T (1 s simulated) before landing.
-        assert land_seen > hold_seen
         client.wait(
             "EXTENDED_SYS_STATE",
             8.0,
@@ -221,9 +219,11 @@ def test_mode_and_arm_refusals(clients) -> None:
         assert px4.command(mavlink.MAV_CMD_DO_SET_ROI).result == mavlink.MAV_RESULT_UNSUPPORTED
 
 
-def count_messages(client: GcsClient, kind: str, duration: float) -> int:
-    """How many ``kind`` messages ``client`` receives in ``duration`` wall seconds."""
-    return sum(message.get_type() == kind for message in client.pump(duration))
+def wait_heartbeats(client: GcsClient, count: int) -> None:
+    """``count`` more HEARTBEATs arrive (each within a generous wall-clock bound: the rate
+    itself is checked on simulated time in tests/test_mavlink_vehicle.py)."""
+    for _ in range(count):
+        client.wait("HEARTBEAT", 5.0)
 
 
 def test_heartbeat_interval_is_refused_and_every_client_keeps_its_heartbeat(clients) -> None:
@@ -234,47 +234,50 @@ def test_heartbeat_interval_is_refused_and_every_client_keeps_its_heartbeat(clie
         for interval in (-1, 0, 100_000):
             ack = first.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, heartbeat, interval)
             assert ack.result == mavlink.MAV_RESULT_DENIED
-        # 1 Hz of simulation time is SPEEDUP Hz on the wall clock.
-        assert abs(count_messages(first, "HEARTBEAT", 1.0) - SPEEDUP) <= 1
+        wait_heartbeats(first, 3)
         second = clients(fleet.ports[1], 1)
         assert second.connect(timeout=1.0).get_srcSystem() == 1  # a newcomer is greeted
-        assert abs(count_messages(second, "HEARTBEAT", 1.0) - SPEEDUP) <= 1
+        wait_heartbeats(second, 3)
+        wait_heartbeats(first, 1)
 
 
-def count_by_type(group: list[GcsClient], duration: float) -> list[dict[str, int]]:
-    """Messages of each type every client of ``group`` receives in ``duration`` wall seconds."""
-    counts: list[dict[str, int]] = [{} for _ in group]
-    for client in group:
-        client.pump(0.0)  # what arrived before the window does not count
-    end = time.monotonic() + duration
-    while time.monotonic() < end:
-        for client, count in zip(group, counts, strict=True):
-            for message in client.pump(0.0):
-                count[message.get_type()] = count.get(message.get_type(), 0) + 1
-        time.sleep(0.002)
-    return counts
+def message_interval(client: GcsClient, message_id: int) -> int:
+    """The interval (us) the vehicle streams ``message_id`` at on this client's link (the
+    reply goes to every client, like all replies: ask one client at a time)."""
+    client.pump(0.3)  # replies go to every client: drop those to earlier requests
+    for _ in range(3):  # the reply follows the COMMAND_ACK; UDP may drop either
+        client.conn.mav.command_long_send(
+            1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, message_id, 0, 0, 0, 0, 0, 0
+        )
+        try:
+            reply = client.wait("MESSAGE_INTERVAL", 2.0, lambda m: m.message_id == message_id)
+        except AssertionError:
+            continue
+        return reply.interval_us
+    raise AssertionError(f"no MESSAGE_INTERVAL for message {message_id}")
 
 
 def test_stream_rates_are_per_client(clients) -> None:
-    """A second GCS asking for 4 Hz streams leaves the first one's feed alone."""
-    with SitlFleet(count=1, base_port=0) as fleet:  # real time: rates are wall-clock Hz
+    """A second GCS asking for 4 Hz streams leaves the first one's feed alone: the rates are
+    kept per address (GET_MESSAGE_INTERVAL on each link says so), and both get their streams.
+    The counts per simulated second are checked in process (test_stream_rates_are_per_link)."""
+    with SitlFleet(count=1, base_port=0, speedup=SPEEDUP) as fleet:
         backend = clients(fleet.ports[1], 1)
         backend.connect()
         local = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
         ack = backend.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, local, 1e6 / 30)
         assert ack.result == ACCEPTED
-        backend.pump(0.2)  # the new rate settles
-        (before,) = count_by_type([backend], 2.0)
-        assert before["LOCAL_POSITION_NED"] == pytest.approx(60, rel=0.15)
         mavproxy = clients(fleet.ports[1], 1)
         mavproxy.connect()
         mavproxy.conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_ALL, 4, 1)
-        mavproxy.pump(0.2)
-        after, theirs = count_by_type([backend, mavproxy], 2.0)
-        for kind in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT"):
-            assert after[kind] == pytest.approx(before[kind], rel=0.15), kind
-        assert theirs["LOCAL_POSITION_NED"] == pytest.approx(8, abs=2)
-        assert theirs["GLOBAL_POSITION_INT"] == pytest.approx(8, abs=2)
+        mavproxy.wait("LOCAL_POSITION_NED", 5.0)
+        backend.wait("LOCAL_POSITION_NED", 5.0)
+        assert message_interval(backend, local) == 33_333
+        assert message_interval(mavproxy, local) == 250_000
+        global_position = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+        assert message_interval(mavproxy, global_position) == 250_000
+        default = StreamRates().global_position_int
+        assert message_interval(backend, global_position) == round(1e6 / default)
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))

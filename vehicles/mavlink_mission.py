@@ -289,7 +289,10 @@ class MissionItemProtocol:
         upload.received.append(item)
         upload.last_receive = now
         upload.next_seq += 1
-        if self._ap is Autopilot.ARDUPILOT and self.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION:
+        if (
+            self._ap is Autopilot.ARDUPILOT
+            and self.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION
+        ):
             self._store_partial(upload)  # the fence and rally loaders write at the end
         if upload.next_seq >= upload.count:
             self._complete(now)

@@ -44,12 +44,14 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, TypeVar
 
 from vehicles.flight_modes import Autopilot
 from vehicles.geo import HomeLocation
 from vehicles.mavlink_config import VEHICLE_KINDS, StreamRates, VehicleConfig
 from vehicles.mavlink_rover import make_vehicle
+from vehicles.mavlink_signing import load_key
 from vehicles.mavlink_vehicle import LinkCounters, LinkId, MavlinkVehicle, VehicleSnapshot
 from vehicles.quadrotor import QuadrotorParams
 from vehicles.rover import RoverParams
@@ -99,6 +101,8 @@ class SitlOptions:
     vehicle: str = "copter"
     rover: RoverParams = field(default_factory=RoverParams)
     initial_yaw: float = 0.0
+    signing_key: bytes | None = field(default=None, repr=False)
+    """The vehicles' MAVLink 2 signing key (32 bytes; never in a repr)."""
 
     def __post_init__(self) -> None:
         def integer(name: str, low: int, high: int) -> int:
@@ -164,6 +168,7 @@ class SitlOptions:
                 vehicle=self.vehicle,
                 rover=self.rover,
                 initial_yaw=self.initial_yaw,
+                signing_key=self.signing_key,
             )
             for system_id in self.system_ids
         )
@@ -335,8 +340,9 @@ class SitlVehicle:
         assert sock is not None
         selector = selectors.DefaultSelector()
         selector.register(sock, selectors.EVENT_READ)
-        if self._push_to is not None:  # pushed to from the start, at the default rates
-            with self._lock:
+        with self._lock:
+            self._vehicle.set_unix_time(time.time())
+            if self._push_to is not None:  # pushed to from the start, at the default rates
                 self._vehicle.open_link(self._push_to)
         next_tick = self._clock()
         try:
@@ -348,6 +354,7 @@ class SitlVehicle:
                 if now >= next_tick:
                     frames: dict[LinkId, list[bytes]] = {}
                     with self._lock:
+                        self._vehicle.set_unix_time(time.time())  # the signing timestamp
                         try:
                             frames = self._vehicle.step_links((now - self._t0) * self._speedup)
                         except Exception:  # a bug must not silently kill the vehicle
@@ -444,6 +451,7 @@ class SitlFleet:
             "autopilot": self.options.autopilot.value,
             "vehicle": self.options.vehicle,
             "speedup": self.options.speedup,
+            "signing": self.options.signing_key is not None,
             "vehicles": [
                 {
                     "system_id": vehicle.system_id,
@@ -518,7 +526,10 @@ def build_parser() -> argparse.ArgumentParser:
         )
     parser.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
     parser.add_argument(
-        "--autopilot", choices=[a.value for a in Autopilot], default=Autopilot.ARDUPILOT.value
+        "--autopilot",
+        choices=[a.value for a in Autopilot],
+        default=Autopilot.ARDUPILOT.value,
+        help="the copters' firmware flavour (default ardupilot; rovers are always ArduPilot)",
     )
     parser.add_argument(
         "--base-port",
@@ -527,13 +538,24 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"UDP port of system id 1 (default {DEFAULT_BASE_PORT}; 0 = ephemeral ports)",
     )
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--first-id", type=int, default=1, help="system id of the first vehicle")
-    parser.add_argument("--speedup", type=float, default=1.0, help="simulation time factor")
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate in Hz (wall clock)")
     parser.add_argument(
-        "--spacing", type=float, default=3.0, help="east spacing of spawn points (m)"
+        "--first-id", type=int, default=1, help="system id of the first vehicle (default 1)"
     )
-    parser.add_argument("--home", type=_parse_home, help="fleet origin LAT,LON,ALT (deg,deg,m)")
+    parser.add_argument(
+        "--speedup", type=float, default=1.0, help="simulation time factor (default 1)"
+    )
+    parser.add_argument(
+        "--rate", type=float, default=100.0, help="loop rate in Hz, wall clock (default 100)"
+    )
+    parser.add_argument(
+        "--spacing", type=float, default=3.0, help="east spacing of spawn points (m, default 3)"
+    )
+    parser.add_argument(
+        "--home",
+        type=_parse_home,
+        metavar="LAT,LON,ALT",
+        help="fleet origin (deg, deg, m AMSL; default 47.397742,8.545594,488)",
+    )
     parser.add_argument(
         "--param",
         type=_parse_param,
@@ -545,12 +567,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--gcs-port", type=int, help="also push telemetry to GCS_HOST:GCS_PORT + system_id - 1"
     )
-    parser.add_argument("--gcs-host", default="127.0.0.1")
+    parser.add_argument(
+        "--gcs-host", default="127.0.0.1", help="host of --gcs-port (default 127.0.0.1)"
+    )
     parser.add_argument(
         "--manual-control", action="store_true", help="pretend an RC is present (PX4 POSCTL)"
     )
     parser.add_argument(
         "--duration", type=float, default=0.0, help="exit after this many seconds (0 = never)"
+    )
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing key the vehicles boot with: a file of 64 hex digits or a "
+        "passphrase (its SHA-256, as MAVProxy's 'signing setup'); unsigned and wrongly "
+        "signed messages are then dropped",
     )
     return parser
 
@@ -563,6 +595,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exit_request:
         return int(exit_request.code or 0)
     try:
+        key = load_key(args.signing_key) if args.signing_key is not None else None
         options = SitlOptions(
             count=args.count,
             autopilot=Autopilot(args.autopilot),
@@ -585,6 +618,7 @@ def main(argv: list[str] | None = None) -> int:
                 max_wheel_speed=args.max_wheel_speed,
                 max_wheel_accel=args.max_wheel_accel,
             ),
+            signing_key=key,
         )
     except ValueError as error:
         print(f"hetcov sitl: error: {error}", file=sys.stderr)

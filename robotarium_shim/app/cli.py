@@ -83,8 +83,9 @@ def _run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     if args.variant is not None:
         scenario = with_variant(scenario, args.variant)
-    if (args.vehicle or args.vehicles) and args.backend == "sim":
-        print("hetcov: --vehicle and --vehicles need --backend mavlink or mixed", file=sys.stderr)
+    if (args.vehicle or args.vehicles or args.signing_key) and args.backend == "sim":
+        print("hetcov: --vehicle, --vehicles and --signing-key need --backend mavlink or mixed",
+              file=sys.stderr)  # fmt: skip
         return 2
     if args.vehicle and args.vehicles:
         print("hetcov: --vehicles chooses the emulators hetcov starts; with --vehicle URLs "
@@ -99,6 +100,8 @@ def _run(args: argparse.Namespace) -> int:
         }
         if args.vehicles is not None:
             options["vehicle_kinds"] = args.vehicles
+        if args.signing_key is not None:
+            options["signing_key"] = args.signing_key
     for warning in team_fit_warnings(scenario):
         print(f"hetcov: warning: {warning}", file=sys.stderr)
     try:
@@ -511,6 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--takeoff-altitude", type=float, default=1.0, help="flight altitude (m, default 1.0)"
     )
+    run.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                     help="sign every MAVLink frame with this key (a file of 64 hex digits or a "
+                     "passphrase) and start hetcov's emulators with it")  # fmt: skip
     run.set_defaults(func=_run)
 
     export = sub.add_parser("export", help="write a submission for the real Robotarium")

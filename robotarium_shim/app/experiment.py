@@ -306,6 +306,8 @@ def run_experiment(
     chosen = None
     if robotarium_factory is None:
         options = experiment_backend_options(scenario, backend, out, backend_options)
+        if backend in ("mavlink", "mixed"):
+            options.setdefault("progress", progress)  # start-up and landing lines on stderr
         chosen = create_backend(backend, poses0, scenario.platform.time_step, **options)
 
         # an arena other than the Robotarium's (the swarm scenarios) is checked as it is

@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
+import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,19 @@ from robotarium_shim.backends.mavlink_link import LinkOptions, MavlinkError, Veh
 
 EMULATED_GUID_TIMEOUT = 0.3
 """GUID_TIMEOUT (s) of the ArduPilot emulators a backend starts itself."""
+
+Report = Callable[[str], None]
+
+
+def stderr_report(enabled: bool = True) -> Report:
+    """A ``report`` that writes ``hetcov: mavlink: <line>`` to stderr (nothing when off)."""
+    if not enabled:
+        return lambda line: None
+
+    def report(line: str) -> None:
+        print(f"hetcov: mavlink: {line}", file=sys.stderr, flush=True)
+
+    return report
 
 
 @dataclass(frozen=True)
@@ -104,10 +119,13 @@ class MavlinkBackend(Backend):
         log_dir: str | Path = ".",
         options: LinkOptions | None = None,
         owned: Sequence[Any] = (),
+        report: Report | None = None,
     ) -> None:
         """``owned``: resources with a ``stop()`` the backend stops after landing (the
-        emulator processes it was started with)."""
+        emulator processes it was started with); ``report``: told a short line as the
+        vehicles connect, arm, take off and land (:func:`stderr_report`)."""
         self._owned = tuple(owned)
+        self._report = report or (lambda line: None)
         if not vehicles:
             raise ValueError("MavlinkBackend needs at least one vehicle")
         self.specs = tuple(vehicles)
@@ -121,15 +139,19 @@ class MavlinkBackend(Backend):
         self._closed = False
         try:
             for k, spec in enumerate(self.specs):
-                name = f"mavlink-{spec.name or f'vehicle{k + 1}'}.tlog"
+                label = spec.name or f"vehicle{k + 1}"
                 self.links.append(
-                    VehicleLink(spec.url, spec.system_id, log_dir / name, self.options)
-                )
+                    VehicleLink(spec.url, spec.system_id, log_dir / f"mavlink-{label}.tlog",
+                                self.options, self._report, label)
+                )  # fmt: skip
+            count = len(self.links)
+            self._report(f"connecting to {count} vehicle{'s' if count != 1 else ''}")
             _parallel(lambda link: link.connect(), self.links)
             self._kinds = tuple(
                 "unicycle" if link.snapshot().rover else "holonomic" for link in self.links
             )
             _parallel(lambda link: link.start(), self.links)
+            self._report(f"{count} vehicle{'s' if count != 1 else ''} ready")
         except BaseException:
             self.close()
             raise
@@ -207,6 +229,10 @@ class MavlinkBackend(Backend):
             return
         self._closed = True
         active = [link for k, link in enumerate(self.links) if k not in self._lost]
+        if active:
+            self._report(
+                f"landing and parking {len(active)} vehicle{'s' if len(active) != 1 else ''}"
+            )
         try:
             _parallel(lambda link: link.finish(), active)
         except MavlinkError:
@@ -316,6 +342,8 @@ def flown_backend(
     unicycle_commands: bool = True,
     vehicle_kinds: Sequence[str] | None = None,
     rover: Mapping[str, float] | None = None,
+    signing_key: str | os.PathLike[str] | None = None,
+    progress: bool = False,
 ) -> Backend:
     """The robots ``flown`` (team indices) as MAVLink vehicles.
 
@@ -328,9 +356,13 @@ def flown_backend(
     ``unicycle_commands``: the robots take Robotarium ``[v; w]`` commands; the multirotors
     fly them along a virtual heading (what a Robotarium script sends); otherwise the
     multirotors are holonomic and take ``[vx; vy]`` (what hetcov's controller sends).
-    Rovers always take ``[v; w]``.
+    Rovers always take ``[v; w]``.  ``signing_key``: a key file (64 hex digits or a
+    passphrase, :func:`vehicles.mavlink_signing.load_key`): every frame is signed with it,
+    and the emulators started boot with it.  ``progress``: short lines on stderr while the
+    emulators start, the vehicles take off, and while they land.
     """
     from robotarium_shim.backends.sitl_launcher import EmulatorProcesses
+    from vehicles.mavlink_signing import load_key
 
     urls = [VehicleURL.parse(v) for v in vehicles]
     if urls and len(urls) != len(flown):
@@ -343,13 +375,18 @@ def flown_backend(
             f"vehicle kinds: give 'rover' or 'copter' for each of robots "
             f"{[i + 1 for i in flown]}, got {list(kinds)!r}"
         )
+    report = stderr_report(progress)
+    options = link_options or LinkOptions()
+    if signing_key is not None:
+        options = replace(options, signing_key=load_key(signing_key))
     emulators = None
     if not urls:
         headings = [float(initial_poses[2, i]) for i in flown]
         # A short setpoint timeout: an emulated vehicle stops 0.3 s after the last setpoint
         # (the stream sends 20 or more a second), even when the controller's process stalls.
         emulators = EmulatorProcesses(len(flown), autopilot, kinds=kinds, headings=headings,
-                                      rover=rover, guided_timeout=EMULATED_GUID_TIMEOUT)  # fmt: skip
+                                      rover=rover, guided_timeout=EMULATED_GUID_TIMEOUT,
+                                      signing_key_file=signing_key, report=report)  # fmt: skip
     if emulators is not None:
         urls = [VehicleURL(emulators.url(k + 1)) for k in range(len(flown))]
     specs = [
@@ -363,7 +400,7 @@ def flown_backend(
     ]
     owned = (emulators,) if emulators is not None else ()
     try:
-        mav = MavlinkBackend(specs, time_step, log_dir, link_options, owned=owned)
+        mav = MavlinkBackend(specs, time_step, log_dir, options, owned=owned, report=report)
     except BaseException:
         for resource in owned:
             resource.stop()
@@ -398,10 +435,13 @@ def mixed_backend(
     unicycle_commands: bool = True,
     vehicle_kinds: Sequence[str] | None = None,
     rover: Mapping[str, float] | None = None,
+    signing_key: str | os.PathLike[str] | None = None,
+    progress: bool = False,
 ) -> Backend:
     """``backend="mixed"``: the robots listed in ``aerial`` (0-based) flown, the others on
     the local simulator, in one loop (all of them flown: the ``mavlink`` backend).
-    ``vehicle_kinds`` and ``rover``: see :func:`flown_backend` (one kind per flown robot)."""
+    ``vehicle_kinds``, ``rover``, ``signing_key``, ``progress``: see :func:`flown_backend`
+    (one kind per flown robot)."""
     from robotarium_shim.backends.sim import SimBackend
 
     n = initial_poses.shape[1]
@@ -413,7 +453,7 @@ def mixed_backend(
     ground = [i for i in range(n) if i not in flown]
     options = _link_options(link_options, takeoff_altitude)
     mav = flown_backend(initial_poses, time_step, flown, vehicles, autopilot, log_dir, options,
-                        unicycle_commands, vehicle_kinds, rover)  # fmt: skip
+                        unicycle_commands, vehicle_kinds, rover, signing_key, progress)  # fmt: skip
     if not ground:
         return mav
     return MixedBackend([(SimBackend(initial_poses[:, ground], time_step), ground), (mav, flown)])

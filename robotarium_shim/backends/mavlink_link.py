@@ -21,6 +21,7 @@ import os
 import struct
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,6 +67,9 @@ class LinkOptions:
     lost_confirm: float = 0.5
     altitude_gain: float = 1.0  # vertical speed per metre of altitude error
     max_climb: float = 0.5
+    # MAVLink 2 signing: every frame sent is signed with this 32-byte key, and what the
+    # vehicle sends unsigned or wrongly signed is dropped (never shown in a repr).
+    signing_key: bytes | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("heartbeat_timeout", "command_timeout", "takeoff_altitude", "takeoff_timeout",
@@ -74,6 +78,9 @@ class LinkOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"LinkOptions.{name} must be positive, got {value!r}")
+        key = self.signing_key
+        if key is not None and (not isinstance(key, bytes) or len(key) != 32):
+            raise ValueError("LinkOptions.signing_key must be 32 bytes (the key is not shown)")
         if not self.setpoint_rate >= 10:
             raise ValueError(
                 f"LinkOptions.setpoint_rate must be at least 10 Hz, got {self.setpoint_rate!r}"
@@ -129,12 +136,55 @@ def _next_deadline(deadline: float, period: float, now: float) -> float:
     return deadline
 
 
+class StreamSchedule:
+    """When the setpoint stream and the 1 Hz GCS heartbeat are due (times in seconds of any
+    monotonic clock, so a test can drive it with a fake one).
+
+    A deadline schedule: setpoint ``n`` is due at ``start + n * period`` however long the
+    sends and the wake-ups took (waiting a whole period after the work stretched every
+    period by them: 18.7 Hz instead of 20 next to a busy control loop).  Periods missed
+    entirely, when the thread was held up for longer than a period, are skipped rather
+    than sent in a burst: one setpoint per wake-up at most.
+    """
+
+    def __init__(self, rate: float, start: float) -> None:
+        self.period = 1.0 / rate
+        self.next_setpoint = start
+        self.next_heartbeat = start
+
+    def wait(self, now: float) -> float:
+        """Seconds to sleep before the next setpoint is due (0: it is)."""
+        return max(0.0, self.next_setpoint - now)
+
+    def due(self, now: float) -> tuple[bool, bool]:
+        """Whether a setpoint and a heartbeat are due at ``now``; advances the schedule."""
+        setpoint = now >= self.next_setpoint
+        if setpoint:
+            self.next_setpoint = _next_deadline(self.next_setpoint, self.period, now)
+        heartbeat = now >= self.next_heartbeat
+        if heartbeat:
+            self.next_heartbeat = _next_deadline(self.next_heartbeat, 1.0, now)
+        return setpoint, heartbeat
+
+
 class VehicleLink:
     """A connected vehicle.  ``url`` is a pymavlink connection string
     (``udpout:HOST:PORT``, ``udpin:HOST:PORT``, ``tcp:HOST:PORT``)."""
 
-    def __init__(self, url: str, system_id: int | None, tlog: Path, options: LinkOptions) -> None:
+    def __init__(
+        self,
+        url: str,
+        system_id: int | None,
+        tlog: Path,
+        options: LinkOptions,
+        report: Callable[[str], None] | None = None,
+        name: str | None = None,
+    ) -> None:
+        """``report`` is told a short line at each stage (connected, armed, airborne,
+        landed), prefixed with ``name`` (default: the URL)."""
         self.url = url
+        self._report = report or (lambda line: None)
+        self.name = name or url
         self.options = options
         self.target_system = system_id
         self.state = VehicleState()
@@ -154,6 +204,8 @@ class VehicleLink:
         except OSError as exc:
             self._tlog.close()
             raise MavlinkError(f"{url}: cannot open the connection: {exc}") from exc
+        if options.signing_key is not None:
+            self.conn.setup_signing(options.signing_key, sign_outgoing=True)
         self._rx = threading.Thread(
             target=self._receive_loop, name=f"mavlink-rx {url}", daemon=True
         )
@@ -210,28 +262,19 @@ class VehicleLink:
                 s.acks[msg.command] = msg.result
 
     def _stream_loop(self) -> None:
-        """GCS HEARTBEAT at 1 Hz and, while streaming, setpoints at ``setpoint_rate``.
-
-        A deadline schedule on the monotonic clock: setpoint ``n`` is due at
-        ``start + n * period`` however long the sends and the wake-up took (waiting
-        a whole period after the work stretched every period by them, 18.7 Hz
-        instead of 20 next to a busy control loop).  Periods missed entirely, when
-        the thread was held up for longer than a period, are skipped rather than
-        sent in a burst.
-        """
-        period = 1.0 / self.options.setpoint_rate
-        next_deadline = next_heartbeat = time.monotonic()
-        while not self._stop.wait(max(0.0, next_deadline - time.monotonic())):
+        """GCS HEARTBEAT at 1 Hz and, while streaming, setpoints at ``setpoint_rate``, on
+        the :class:`StreamSchedule` of the monotonic clock."""
+        schedule = StreamSchedule(self.options.setpoint_rate, time.monotonic())
+        while not self._stop.wait(schedule.wait(time.monotonic())):
             now = time.monotonic()
-            next_deadline = _next_deadline(next_deadline, period, now)
-            if now >= next_heartbeat:
+            setpoint, heartbeat = schedule.due(now)
+            if heartbeat:
                 self.send(
                     self.conn.mav.heartbeat_encode(
                         mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
                     )
                 )
-                next_heartbeat = _next_deadline(next_heartbeat, 1.0, now)
-            if self._streaming:
+            if setpoint and self._streaming:
                 self._send_setpoint(
                     stop=now - self._commanded_at > self.options.command_stale_after
                 )
@@ -328,6 +371,11 @@ class VehicleLink:
                                  (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5)):  # fmt: skip
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate)
         self._wait(lambda s: s.position_seen, self.options.command_timeout, "LOCAL_POSITION_NED")
+        s = self.snapshot()
+        kind = "rover" if s.rover else "copter"
+        self._report(
+            f"{self.name}: connected, {'PX4' if s.autopilot == PX4 else 'ArduPilot'} {kind}"
+        )
 
     def start(self) -> None:
         """Get ready to move: a rover is put in GUIDED and armed (:meth:`start_driving`), a
@@ -353,6 +401,7 @@ class VehicleLink:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         self._drive = (0.0, 0.0)
         self._streaming = True
+        self._report(f"{self.name}: armed in GUIDED")
 
     def park(self) -> None:
         """Stop streaming, switch to HOLD (the rover brakes) and disarm; best effort."""
@@ -364,12 +413,14 @@ class VehicleLink:
                          ROVER_HOLD)  # fmt: skip
             self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
             self._wait(lambda s: not s.armed, self.options.disarm_timeout, "the disarm")
+            self._report(f"{self.name}: parked and disarmed")
         except MavlinkError:
             pass  # the rover's own setpoint timeout stops it
 
     def take_off(self) -> None:
         """Mode, arm and climb to ``takeoff_altitude``, the way the detected autopilot wants it."""
         alt = self.options.takeoff_altitude
+        self._report(f"{self.name}: arming and taking off to {alt:g} m")
         if self.snapshot().autopilot == PX4:
             # PX4 accepts OFFBOARD only while setpoints stream: stream zero velocity first.
             self.set_velocity(0.0, 0.0)
@@ -397,6 +448,7 @@ class VehicleLink:
         self._target_down = -alt
         self.set_velocity(0.0, 0.0)
         self._streaming = True
+        self._report(f"{self.name}: airborne at {-self.snapshot().down:.1f} m")
 
     def land(self) -> None:
         """Stop streaming, command a landing, wait for the ground and then for the disarm.
@@ -408,6 +460,7 @@ class VehicleLink:
         self._streaming = False
         if self.target_system is None:
             return
+        self._report(f"{self.name}: landing")
         try:
             self.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, 0)
         except MavlinkError:
@@ -424,8 +477,9 @@ class VehicleLink:
             return  # still flying: no disarm to wait for
         try:
             self._wait(lambda s: not s.armed, self.options.disarm_timeout, "the disarm")
+            self._report(f"{self.name}: landed and disarmed")
         except MavlinkError:
-            pass  # e.g. auto-disarm turned off on the vehicle: leave it armed on the ground
+            self._report(f"{self.name}: landed (still armed)")
 
     def close(self) -> None:
         self._stop.set()

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import select
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from robotarium_shim.backends.base import BackendError
 
@@ -31,7 +32,9 @@ class EmulatorProcesses:
     frame (rad, counter-clockwise from east; default: north); ``rover``: the rovers' wheel
     options (``wheel_radius``, ``base_length``, ``max_wheel_speed``, ``max_wheel_accel``);
     ``guided_timeout``: GUID_TIMEOUT (s) of the ArduPilot-flavoured vehicles (default: the
-    emulator's 3 s).
+    emulator's 3 s); ``signing_key_file``: the vehicles boot with this MAVLink 2 signing key
+    (``hetcov sitl --signing-key``; the file's name is passed, not the key); ``report``:
+    told a short line as the emulators start and are ready.
     """
 
     def __init__(
@@ -45,6 +48,8 @@ class EmulatorProcesses:
         headings: Sequence[float] | None = None,
         rover: Mapping[str, float] | None = None,
         guided_timeout: float | None = None,
+        signing_key_file: str | os.PathLike[str] | None = None,
+        report: Callable[[str], None] | None = None,
     ) -> None:
         if autopilot not in ("ardupilot", "px4"):
             raise ValueError(f"autopilot must be 'ardupilot' or 'px4', got {autopilot!r}")
@@ -59,6 +64,8 @@ class EmulatorProcesses:
             wheels += ["--" + name.replace("_", "-"), repr(float(value))]
         self.procs: dict[int, subprocess.Popen] = {}
         self.ports: dict[int, int] = {}
+        report = report or (lambda line: None)
+        report(f"starting {self.count} MAVLink emulator{'s' if self.count != 1 else ''}")
         try:
             for sid, kind, heading in zip(
                 range(1, self.count + 1), self.kinds, headings, strict=True
@@ -72,6 +79,8 @@ class EmulatorProcesses:
                     cmd += wheels
                 if flavour == "ardupilot" and guided_timeout is not None:
                     cmd += ["--param", f"GUID_TIMEOUT={guided_timeout!r}"]
+                if signing_key_file is not None:
+                    cmd += ["--signing-key", os.fspath(signing_key_file)]
                 for p in params:
                     cmd += ["--param", p]
                 self.procs[sid] = subprocess.Popen(
@@ -79,6 +88,7 @@ class EmulatorProcesses:
                 )
             for sid, proc in self.procs.items():
                 self.ports[sid] = self._ready_port(sid, proc, start_timeout)
+            report(f"{self.count} emulator{'s' if self.count != 1 else ''} ready")
         except BaseException:
             self.stop()
             raise
