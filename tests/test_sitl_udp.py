@@ -7,6 +7,7 @@ the suite can run next to others.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -582,3 +583,35 @@ def test_cli_runs_for_a_duration_and_exits_cleanly(capsys) -> None:
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [line["event"] for line in lines] == ["ready", "stopped"]
     assert len(lines[0]["vehicles"]) == 2
+
+
+def test_signing_over_udp_keeps_out_clients_without_the_key(clients) -> None:
+    """`hetcov sitl --signing-key`: pymavlink with the key arms and flies; without it, or with
+    a wrong one, nothing is acknowledged, the vehicle does not move, and the vehicle counts
+    every message as rejected."""
+    key = hashlib.sha256(b"udp signing test").digest()
+    with SitlFleet(count=1, base_port=0, speedup=SPEEDUP, signing_key=key) as fleet:
+        for wrong in (None, hashlib.sha256(b"a wrong key").digest()):
+            intruder = clients(fleet.ports[1], 1)
+            if wrong is not None:
+                intruder.conn.setup_signing(wrong, sign_outgoing=True)
+            intruder.heartbeat()
+            for _ in range(3):
+                intruder.conn.mav.command_long_send(
+                    1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0
+                )
+                intruder.conn.mav.command_long_send(
+                    1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 21196, 0, 0, 0, 0, 0
+                )
+            with pytest.raises(AssertionError, match="no COMMAND_ACK"):
+                intruder.wait("COMMAND_ACK", 1.0)
+        snapshot = fleet.vehicle(1).snapshot()
+        assert not snapshot.armed and snapshot.mode == "STABILIZE"
+        assert fleet.vehicle(1).counters().signing_rejected >= 14
+        owner = clients(fleet.ports[1], 1)
+        owner.conn.setup_signing(key, sign_outgoing=True)
+        assert owner.connect().get_srcSystem() == 1
+        take_off(owner, Autopilot.ARDUPILOT, 2.0)
+        wait_height(owner, 2.0)
+        assert owner.conn.mav.signing.goodsig_count > 0 and owner.conn.mav.signing.badsig_count == 0
+        land_and_wait_disarm(owner)

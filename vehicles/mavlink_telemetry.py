@@ -312,12 +312,16 @@ def autopilot_version(autopilot: Autopilot, system_id: int) -> mavlink2.MAVLink_
 
     ``flight_custom_version`` carries the git hash as each firmware does: ArduPilot the 8
     ASCII characters of its short hash (``AP_FWVersion::fw_hash_str``), PX4 the hash's
-    first 8 bytes; MAVSDK shows either as hex digits.
+    first 16 hex digits as a little-endian integer (``px4_firmware_version_binary``), which
+    MAVSDK prints back as those digits.
     """
     major, minor, patch = _VERSIONS[autopilot]
     version = (major << 24) | (minor << 16) | (patch << 8) | 255
     digest = firmware_hash(autopilot)
-    custom = list(digest.hex()[:8].encode()) if autopilot is Autopilot.ARDUPILOT else list(digest)
+    if autopilot is Autopilot.ARDUPILOT:
+        custom = list(digest.hex()[:8].encode())
+    else:  # px4_firmware_version_binary(): the hash's 16 hex digits as a little-endian uint64
+        custom = list(int(digest.hex(), 16).to_bytes(8, "little"))
     return mavlink2.MAVLink_autopilot_version_message(
         _CAPABILITIES[autopilot],
         version,

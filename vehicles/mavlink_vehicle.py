@@ -35,6 +35,7 @@ ignored.  With a signing key, unsigned and wrongly signed messages are counted i
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Hashable
 from dataclasses import dataclass
 
@@ -47,12 +48,13 @@ from vehicles.guidance import Guidance, Orbit, Target, Trajectory
 from vehicles.mavlink_commands import FORCE_MAGIC, CommandHandlers
 from vehicles.mavlink_config import MAX_STREAM_RATE_HZ, StreamRates, VehicleConfig
 from vehicles.mavlink_ftp import FtpServer
-from vehicles.mavlink_mission import MissionItemProtocol
+from vehicles.mavlink_mission import MissionItem, MissionItemProtocol
 from vehicles.mavlink_setpoints import (
     SetpointContext,
     decode_attitude_target,
     decode_global_int,
     decode_local_ned,
+    global_altitude_down,
 )
 from vehicles.mavlink_signing import Signing, SigningCounters
 from vehicles.mavlink_telemetry import (
@@ -730,7 +732,13 @@ class MavlinkVehicle(CommandHandlers, CopterFlight):
                 )
             )
             return
-        if kind == "MISSION_REQUEST_LIST":
+        if (
+            kind in ("MISSION_ITEM", "MISSION_ITEM_INT")
+            and message.current in (2, 3)
+            and not self._is_px4
+        ):
+            self._guided_mission_item(message, protocol)
+        elif kind == "MISSION_REQUEST_LIST":
             protocol.handle_request_list(message)
         elif kind == "MISSION_COUNT":
             protocol.handle_count(message, now)
@@ -740,6 +748,29 @@ class MavlinkVehicle(CommandHandlers, CopterFlight):
             protocol.handle_request(message)
         elif kind == "MISSION_CLEAR_ALL":
             protocol.handle_clear_all(message)
+
+    def _guided_mission_item(
+        self, message: mavlink2.MAVLink_message, protocol: MissionItemProtocol
+    ) -> None:
+        """ArduPilot ``GCS_MAVLINK::handle_mission_item``: ``current`` 2 is a GUIDED
+        destination (dronekit's ``simple_goto``, MAVProxy's ``guided``), 3 an altitude
+        change; neither touches the stored mission.  Acked MISSION_ACK."""
+        item = MissionItem.from_message(message)
+        down = global_altitude_down(item.frame, item.z, self.config.home)
+        ok = self._mode.behaviour is Behaviour.GUIDED and down is not None and math.isfinite(down)
+        if ok:
+            p = self._state.position_ned
+            if message.current == 3:  # altitude only
+                point = (float(p[0]), float(p[1]), down)
+            else:
+                north, east, _ = self.config.home.to_ned(item.latitude_deg, item.longitude_deg, 0.0)
+                point = (north, east, down)
+            self._set_guided_target(
+                Trajectory(position=point, time=self._time, yaw_mode="travel"), self._time
+            )
+        result = mavlink2.MAV_MISSION_ACCEPTED if ok else mavlink2.MAV_MISSION_ERROR
+        source = (message.get_srcSystem(), message.get_srcComponent())
+        self._send(mavlink2.MAVLink_mission_ack_message(*source, result, protocol.mission_type))
 
     def _on_mission_set_current(self, message: mavlink2.MAVLink_message, now: float) -> None:
         if self._addressed(message) and not self._set_mission_current(int(message.seq)):
