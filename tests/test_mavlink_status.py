@@ -122,9 +122,9 @@ def decode_param_pck(data: bytes) -> dict[str, float]:
         start = k
         kind, lengths = data[k], data[k + 1]
         size, fmt = sizes[kind & 0x0F]
-        name_len, common = (lengths >> 4) + 1, lengths & 0x0F
-        name = last[:common] + data[k + 2 : k + 2 + name_len - common]
-        k += 2 + name_len - common
+        stored, common = (lengths >> 4) + 1, lengths & 0x0F  # suffix length - 1, prefix
+        name = last[:common] + data[k + 2 : k + 2 + stored]
+        k += 2 + stored
         out[name.decode()] = struct.unpack(fmt, data[k : k + size])[0]
         k += size * (2 if magic == 0x671C and kind & 0x10 else 1)
         assert start // 256 == (k - 1) // 256, f"entry {name!r} crosses a 256-byte boundary"

@@ -116,7 +116,7 @@ def test_sys_status_reports_a_healthy_geofence(autopilot: Autopilot) -> None:
     status = h.last("SYS_STATUS")
     fence = mavlink2.MAV_SYS_STATUS_GEOFENCE
     assert status.onboard_control_sensors_present & fence
-    assert status.onboard_control_sensors_enabled & fence
+    assert not status.onboard_control_sensors_enabled & fence  # no fence enabled at boot
     assert status.onboard_control_sensors_health & fence  # MAVProxy: clear = "fence breach"
     context = TelemetryContext(
         autopilot=autopilot,

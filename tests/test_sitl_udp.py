@@ -288,8 +288,12 @@ def test_sys_status_geofence_bit_over_udp(autopilot: Autopilot, clients) -> None
         client.connect()
         status = client.wait("SYS_STATUS", 2.0)
         fence = mavlink.MAV_SYS_STATUS_GEOFENCE
-        for bits in ("present", "enabled", "health"):
+        for bits in ("present", "health"):  # MAVProxy reads a clear health bit as a breach
             assert getattr(status, f"onboard_control_sensors_{bits}") & fence, bits
+        assert not status.onboard_control_sensors_enabled & fence  # nothing enabled at boot
+        if autopilot is Autopilot.ARDUPILOT:  # FENCE_ENABLE by command
+            assert client.command(mavlink.MAV_CMD_DO_FENCE_ENABLE, 1).result == ACCEPTED
+            client.wait("SYS_STATUS", 3.0, lambda m: m.onboard_control_sensors_enabled & fence)
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))

@@ -284,6 +284,11 @@ class CopterFlight:
             return str(error)
         return None
 
+    def _fence_enabled(self) -> bool:
+        if self._is_px4:
+            return bool(self._fence.zones) and self._params.get("GF_ACTION") != 0
+        return bool(self._params.get("FENCE_ENABLE"))
+
     def _fence_breached_now(self) -> bool:
         p = self._state.position_ned
         point = (float(p[0]), float(p[1]))

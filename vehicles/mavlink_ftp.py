@@ -8,8 +8,8 @@ emulator serves that file (ArduPilot flavour) with OpenFileRO, ReadFile, BurstRe
 TerminateSession and ResetSessions, in ArduPilot's packed format: a header (magic 0x671b,
 or 0x671c with ``?withdefaults=1``; parameter count twice), then per parameter a type
 byte (1 int8, 2 int16, 3 int32, 4 float; bit 4 set when a default follows), a byte
-``(name length - 1) << 4 | characters shared with the previous name``, the rest of the
-name, the value (and the default), little-endian; an entry never crosses a 256-byte
+``(characters stored - 1) << 4 | characters shared with the previous name``, the
+characters after the shared ones, the value (and the default), little-endian; an entry never crosses a 256-byte
 boundary (zero padding before it).
 
 Every other file is FileNotFound, every other operation UnknownCommand; PX4 has no
@@ -56,8 +56,8 @@ def pack_params(table: ParamTable, with_defaults: bool) -> bytes:
         spec = table.spec(name)
         code, fmt = _TYPES[spec.param_type]
         raw = name.encode("ascii")
-        common = 0
-        while common < min(len(raw), len(previous), 15) and raw[common] == previous[common]:
+        common = 0  # characters shared with the previous name (at least one is stored)
+        while common < min(len(raw) - 1, len(previous), 15) and raw[common] == previous[common]:
             common += 1
         value = table.get(name)
         default = spec.default
@@ -67,7 +67,7 @@ def pack_params(table: ParamTable, with_defaults: bool) -> bytes:
             struct.pack(fmt, cast(default)) if has_default else b""
         )
         entry = (
-            bytes([code | (0x10 if has_default else 0), ((len(raw) - 1) << 4) | common])
+            bytes([code | (0x10 if has_default else 0), ((len(raw) - common - 1) << 4) | common])
             + raw[common:]
             + body
         )

@@ -113,6 +113,10 @@ class TelemetryContext:
     home: HomeLocation
     gravity: float
     fence_breached: bool = False
+    fence_enabled: bool = True
+    """SYS_STATUS's geofence bits: always present, enabled as the fence is (ArduPilot
+    ``AC_Fence::sys_status_enabled``: FENCE_ENABLE; PX4: a fence uploaded and GF_ACTION
+    not 0), unhealthy while breached."""
     mav_type: int = mavlink2.MAV_TYPE_QUADROTOR
     """HEARTBEAT ``type``: QUADROTOR, or GROUND_ROVER for the rover."""
     mission_seq: int = 0
@@ -149,10 +153,12 @@ def _heartbeat(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
 
 
 def _sys_status(ctx: TelemetryContext) -> mavlink2.MAVLink_message:
-    health = _SENSORS & ~mavlink2.MAV_SYS_STATUS_GEOFENCE if ctx.fence_breached else _SENSORS
+    fence = mavlink2.MAV_SYS_STATUS_GEOFENCE
+    health = _SENSORS & ~fence if ctx.fence_breached else _SENSORS
+    enabled = _SENSORS if ctx.fence_enabled else _SENSORS & ~fence
     return mavlink2.MAVLink_sys_status_message(
         _SENSORS,
-        _SENSORS,
+        enabled,
         health,
         250,
         16_200,

@@ -551,6 +551,7 @@ class MavlinkVehicle(CommandHandlers, CopterFlight):
             home=self.config.home,
             gravity=self.config.quadrotor.gravity,
             fence_breached=self._fence_breached,
+            fence_enabled=self._fence_enabled(),
             **self._mission_context(),
         )
 
