@@ -115,6 +115,15 @@ class GcsClient:
                     return message
         raise AssertionError(f"no {kind} from system {self.target} within {timeout} s")
 
+    def wait_types(self, kinds: tuple[str, ...], timeout: float = 5.0):
+        """The next message of any type in ``kinds``; AssertionError if none."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for message in self.pump(min(0.05, max(0.0, end - time.monotonic()))):
+                if message.get_type() in kinds:
+                    return message
+        raise AssertionError(f"none of {kinds} from system {self.target} within {timeout} s")
+
     def connect(self, timeout: float = 5.0):
         """Greet the vehicle and wait for its heartbeat."""
         self.heartbeat()

@@ -379,3 +379,27 @@ def test_every_sitl_option_has_help_text() -> None:
         if not action.help or action.help == argparse.SUPPRESS
     ]
     assert missing == []
+
+
+@pytest.mark.slow
+def test_a_signed_mixed_team_flies_as_before_and_the_key_stays_out_of_the_logs(tmp_path) -> None:
+    """`hetcov run --backend mixed --signing-key FILE`: the emulators boot with the key, the
+    bridge signs; the paper's acceptance holds; no tlog holds the key."""
+    key_file = tmp_path / "signing.key"
+    key_file.write_text("a passphrase for the team\n")
+    out = tmp_path / "run"
+    m = run_experiment(load_scenario("paper-tuned"), out, steps=1000, seed=0, backend="mixed",
+                       backend_options={"signing_key": key_file}, progress=False).metrics  # fmt: skip
+    assert_paper_acceptance(m)
+    assert m["lost_robots"] == []
+    from vehicles.mavlink_signing import load_key
+
+    key = load_key(key_file)
+    tlogs = list(out.glob("mavlink-robot*.tlog"))
+    assert len(tlogs) == 3
+    for tlog in tlogs:
+        data = tlog.read_bytes()
+        assert key not in data and b"a passphrase" not in data
+        frames = [msg for _, msg in read_tlog(tlog)]
+        assert "SETUP_SIGNING" not in frames
+    assert key.hex() not in (out / "metrics.json").read_text()

@@ -67,6 +67,8 @@ class MavlinkRover(MavlinkVehicle):
         self._destination: tuple[float, float] | None = None
         for command in (mavlink2.MAV_CMD_NAV_TAKEOFF, mavlink2.MAV_CMD_NAV_LAND):
             del self._command_handlers[command]  # UNSUPPORTED, as on Rover
+        # No rover fence is emulated (and no FENCE_* parameters): the command is refused.
+        del self._command_handlers[mavlink2.MAV_CMD_DO_FENCE_ENABLE]
 
     @property
     def landed_state(self) -> int:
@@ -85,6 +87,9 @@ class MavlinkRover(MavlinkVehicle):
 
     def _context(self) -> TelemetryContext:
         return replace(super()._context(), mav_type=mavlink2.MAV_TYPE_GROUND_ROVER)
+
+    def _fence_enabled(self) -> bool:
+        return False
 
     def _mode_named(self, name: str) -> FlightMode:
         return rover_mode_by_name(name)
