@@ -5,7 +5,6 @@ item 0, GUIDED takeoff, simple_goto (MISSION_ITEM with current = 2), RTL; and a 
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -13,18 +12,10 @@ dronekit = pytest.importorskip("dronekit")
 
 from dronekit import LocationGlobalRelative, VehicleMode  # noqa: E402
 
+from tests.test_rover_udp import wait_for as until  # noqa: E402
 from vehicles.sitl import SitlFleet  # noqa: E402
 
 pytestmark = pytest.mark.slow
-
-
-def until(predicate, what: str, timeout: float = 60.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def test_dronekit_flies_a_copter_guided_goto_and_rtl() -> None:
