@@ -43,7 +43,7 @@ class EmulatorProcesses:
         autopilot: str = "ardupilot",
         speedup: float = 1.0,
         params: Sequence[str] = (),
-        start_timeout: float = 30.0,
+        start_timeout: float = 120.0,  # 5 processes importing scipy on a loaded 2-core machine: 30 s
         kinds: Sequence[str] | None = None,
         headings: Sequence[float] | None = None,
         rover: Mapping[str, float] | None = None,
