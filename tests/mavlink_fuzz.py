@@ -15,8 +15,7 @@ import re
 import struct
 
 import numpy as np
-
-from tests.mavlink_gcs_client import mavlink
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # MAVLink 2, whatever mavutil chose
 
 _INT_RANGES = {
     "b": (-(2**7), 2**7 - 1),

@@ -314,6 +314,7 @@ def test_a_robotarium_script_drives_a_mixed_team_by_name(tmp_path):
         )
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_a_mavlink_run_reports_its_progress_on_stderr(tmp_path, capfd) -> None:
     """Connecting, arming, taking off and landing each say so in a short stderr line (about
     20 s of silence before); without progress, nothing."""
@@ -340,6 +341,7 @@ def test_a_mavlink_run_reports_its_progress_on_stderr(tmp_path, capfd) -> None:
             assert "landing" in landed and "landed and disarmed" in landed
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_the_emulators_say_when_they_start_and_are_ready() -> None:
     lines: list[str] = []
     with EmulatorProcesses(1, report=lines.append):

@@ -164,6 +164,7 @@ def mission_current(messages) -> list[int]:
     return seqs
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_ardupilot_auto_takes_off_flies_the_waypoints_and_lands() -> None:
     h = Harness(Autopilot.ARDUPILOT, params={"WPNAV_SPEED": 500.0})
     items = home_slot(Autopilot.ARDUPILOT) + [
@@ -202,6 +203,7 @@ def test_ardupilot_refuses_auto_without_a_mission_or_a_takeoff_on_the_ground() -
     assert h.arm().result == mavlink2.MAV_RESULT_FAILED  # but not armed in (Mode not armable)
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_px4_mission_from_the_ground_climbs_first_and_rtl_lands_at_home() -> None:
     """MAVSDK's mission example: waypoints only, RTL appended; arm, then MISSION mode."""
     h = Harness(Autopilot.PX4, params={"MPC_XY_CRUISE": 5.0, "RTL_RETURN_ALT": 12.0,
@@ -228,6 +230,7 @@ def test_px4_refuses_mission_mode_without_a_mission() -> None:
     )
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize("autopilot", list(Autopilot))
 def test_set_current_and_do_change_speed(autopilot: Autopilot) -> None:
     params = {"WPNAV_SPEED": 800.0} if autopilot is Autopilot.ARDUPILOT else {"MPC_XY_CRUISE": 8.0}
@@ -256,6 +259,7 @@ def test_set_current_and_do_change_speed(autopilot: Autopilot) -> None:
 # ---------------------------------------------------------------------- RTL
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize("autopilot", list(Autopilot))
 def test_rtl_climbs_returns_and_lands(autopilot: Autopilot) -> None:
     if autopilot is Autopilot.ARDUPILOT:
@@ -279,6 +283,7 @@ def test_rtl_climbs_returns_and_lands(autopilot: Autopilot) -> None:
     )
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_rtl_goes_to_the_nearest_rally_point() -> None:
     h = ap_airborne(height=3.0, params={"RTL_ALT": 500})
     assert upload(h, [waypoint(40.0, 0.0, 0.0, mavlink2.MAV_CMD_NAV_RALLY_POINT)], RALLY)[0] == 0
@@ -296,6 +301,7 @@ def square(half: float, command: int) -> list[dict]:
     return [mission_item(command, *at(n, e), params=(4.0, 0, 0, 0)) for n, e in corners]
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_ardupilot_polygon_fence_breach_starts_rtl() -> None:
     h = ap_airborne(height=3.0, params={"RTL_ALT": 300})
     inclusion = mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
@@ -315,6 +321,7 @@ def test_ardupilot_polygon_fence_breach_starts_rtl() -> None:
     assert h.vehicle.state.landed and distance_to(h, 0, 0) < 1.0
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_px4_exclusion_circle_breach_holds() -> None:
     h = px4_airborne()
     exclusion = mission_item(

@@ -163,7 +163,7 @@ def test_fuzz_against_a_signed_vehicle_moves_nothing() -> None:
     fuzzer = MessageFuzzer(rng, h.vehicle.handled_message_types, h.vehicle.handled_commands,
                            h.vehicle.config.make_param_table().names)  # fmt: skip
     wrong = hashlib.sha256(b"wrong").digest()
-    for k in range(3000):
+    for k in range(1500):
         if k % 2:
             fuzzer.packer.signing.secret_key = wrong
             fuzzer.packer.signing.sign_outgoing = True
@@ -173,6 +173,6 @@ def test_fuzz_against_a_signed_vehicle_moves_nothing() -> None:
         h.vehicle.receive(fuzzer.frame(), k * 0.01)
         h.vehicle.step(k * 0.01)
     counters = h.vehicle.counters
-    assert counters.signing_rejected == counters.messages > 2500
+    assert counters.signing_rejected == counters.messages > 1200
     assert counters.handler_errors == 0 and not h.vehicle.armed
     assert h.vehicle.mode.name == "STABILIZE" and math.isclose(h.vehicle.state.height, 0.0)

@@ -58,6 +58,7 @@ def airborne(autopilot: Autopilot, **config) -> Harness:
 # ---------------------------------------------------------------------- local targets
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize("autopilot", list(Autopilot))
 def test_a_position_target_is_flown_to_and_held(autopilot: Autopilot) -> None:
     h = airborne(autopilot)
@@ -85,6 +86,7 @@ def test_px4_position_stream_is_offboard_proof_of_life() -> None:
     assert h.vehicle.mode.name == "AUTO.LOITER"
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize(
     ("frame", "expected"),
     [(OFFSET, (5.0, 2.0)), (BODY, (-2.0, 5.0)), (BODY_OFFSET, (-2.0, 5.0))],
@@ -100,6 +102,7 @@ def test_ardupilot_offset_and_body_frames_are_from_the_vehicle(frame: int, expec
     assert distance_to(h, start[0] + north, start[1] + east) < 0.05
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_px4_reads_axes_one_by_one() -> None:
     """Position x/y with a climb rate on z: z position, vx, vy, accelerations and yaws
     ignored."""
@@ -127,6 +130,7 @@ def test_an_acceleration_target_is_integrated(autopilot: Autopilot) -> None:
     assert abs(float(h.vehicle.state.velocity_ned[1])) < 0.01
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_position_with_velocity_feed_forward() -> None:
     h = ap_airborne(height=3.0)
     target = position_target(
@@ -185,6 +189,7 @@ def test_px4_body_frame_velocity_is_rotated_and_position_dropped() -> None:
 # ---------------------------------------------------------------------- global targets
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize("autopilot", list(Autopilot))
 @pytest.mark.parametrize(
     "frame", [mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_FRAME_GLOBAL_INT]
@@ -263,6 +268,7 @@ def test_ardupilot_attitude_checks() -> None:
 # ---------------------------------------------------------------------- commands
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_px4_do_reposition_holds_at_the_point() -> None:
     """MAVSDK's goto_location: DO_REPOSITION as COMMAND_INT, AMSL, change-mode flag."""
     h = px4_airborne()
@@ -281,6 +287,7 @@ def test_px4_do_reposition_holds_at_the_point() -> None:
     assert h.vehicle.state.yaw == pytest.approx(math.atan2(-20.0, 30.0), abs=0.05)
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_ardupilot_do_reposition_needs_guided_or_the_change_mode_flag() -> None:
     h = ap_airborne(height=3.0)
     h.ap_mode(5)  # LOITER
@@ -296,6 +303,7 @@ def test_ardupilot_do_reposition_needs_guided_or_the_change_mode_flag() -> None:
     )
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_px4_do_orbit_circles_at_the_radius_and_speed() -> None:
     h = px4_airborne()
     lat, lon, _ = HOME.to_geodetic(5.0, 0.0, 0.0)
@@ -326,6 +334,7 @@ def test_px4_do_orbit_circles_at_the_radius_and_speed() -> None:
     )
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize("autopilot", list(Autopilot))
 def test_do_change_speed_caps_position_flight(autopilot: Autopilot) -> None:
     h = airborne(autopilot)
@@ -362,6 +371,7 @@ def rover() -> Harness:
     return h
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 @pytest.mark.parametrize(
     ("mask", "frame"), [(POSITION, LOCAL), (0x0DFC, LOCAL), (POSITION, OFFSET)]
 )
@@ -380,6 +390,7 @@ def test_rover_guided_drives_to_a_position_and_stops(mask: int, frame: int) -> N
     assert h2.vehicle.mode.name == "GUIDED"
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_rover_global_int_destination() -> None:
     h = Harness(Autopilot.ARDUPILOT, vehicle="rover", params={"WP_RADIUS": 0.05})
     h.ap_mode(15)
@@ -390,6 +401,7 @@ def test_rover_global_int_destination() -> None:
     assert distance_to(h, -1.0, 0.5) <= 0.06
 
 
+@pytest.mark.slow  # a flight of tens of simulated seconds
 def test_rover_auto_drives_the_mission() -> None:
     from tests.mavlink_harness import mission_item, upload
 
