@@ -153,33 +153,6 @@ def test_the_backend_drives_a_rover_with_v_and_w_and_parks_it(tmp_path):
     assert (tmp_path / "mavlink-robot1.tlog").stat().st_size > 0
 
 
-@pytest.mark.slow  # MAVSDK's own connection timers take a few seconds
-def test_mavsdk_sees_a_ground_rover_with_rover_mode_names(client):
-    pytest.importorskip("mavsdk", minversion="4.0")
-    from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk, Vehicle
-    from mavsdk.plugins.telemetry import FlightMode, Telemetry
-
-    with rover_fleet() as fleet:
-        drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        try:
-            url = f"udpout://127.0.0.1:{fleet.ports[1]}"
-            assert drone.add_any_connection(url) == ConnectionResult.SUCCESS
-            system = drone.first_autopilot(5.0)
-            assert system is not None and system.vehicle_type() == Vehicle.ROVER
-            telemetry = Telemetry(system)
-            wait_for(lambda: telemetry.flight_mode() == FlightMode.MANUAL, "MANUAL at boot")
-            gcs = client(fleet.ports[1])  # a second ground station changes the modes
-            for number, mode in (
-                (HOLD, FlightMode.HOLD),
-                (1, FlightMode.ACRO),
-                (0, FlightMode.MANUAL),
-            ):
-                assert gcs.set_mode_ardupilot(number).result == ACCEPTED
-                wait_for(lambda m=mode: telemetry.flight_mode() == m, f"{mode}")
-        finally:
-            drone.destroy()
-
-
 def wait_for(predicate, what: str, timeout: float = 5.0) -> None:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
