@@ -1,5 +1,5 @@
 """The rover emulator over real loopback UDP: pymavlink driving it as ArduPilot documents
-GUIDED control for Rover, the fuzz harness, MAVSDK, the CLI, and the MAVLink backend
+GUIDED control for Rover, the fuzz harness, the CLI, and the MAVLink backend
 driving rovers next to copters (the acceptance runs of the paper scenario are slow)."""
 
 from __future__ import annotations
