@@ -7,6 +7,7 @@ the suite can run next to others.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -24,6 +25,7 @@ import pytest
 from tests.mavlink_fuzz import MessageFuzzer
 from tests.mavlink_gcs_client import GcsClient, fly_all, free_udp_port_block, mavlink
 from vehicles.flight_modes import Autopilot, PX4Main, PX4Sub, px4_custom_mode
+from vehicles.mavlink_config import StreamRates
 from vehicles.sitl import SitlFleet, SitlOptions, main, port_for
 
 SPEEDUP = 8.0
@@ -173,18 +175,15 @@ def test_px4_offboard_loss_holds_then_lands(clients) -> None:
         start_velocity_control([client], Autopilot.PX4, [(1.0, 0.0, 0.0)])
         fly_all([client], 1.0, [(1.0, 0.0, 0.0)])
         assert client.last["HEARTBEAT"].custom_mode == px4_mode(PX4Main.OFFBOARD)
-        stopped = time.monotonic()
+        # Hold comes first, then (COM_FAIL_ACT_T later: checked on simulated time in
+        # tests/test_mavlink_vehicle.py) the landing.
         client.wait(
-            "HEARTBEAT", 2.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LOITER)
+            "HEARTBEAT", 5.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LOITER)
         )
-        hold_seen = time.monotonic() - stopped
         assert any("Failsafe" in text for text in client.texts)
         client.wait(
-            "HEARTBEAT", 3.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LAND)
+            "HEARTBEAT", 5.0, lambda m: m.custom_mode == px4_mode(PX4Main.AUTO, PX4Sub.LAND)
         )
-        land_seen = time.monotonic() - stopped
-        # Hold comes first and lasts COM_FAIL_ACT_T (1 s simulated) before landing.
-        assert land_seen > hold_seen
         client.wait(
             "EXTENDED_SYS_STATE",
             8.0,
@@ -203,7 +202,8 @@ def test_mode_and_arm_refusals(clients) -> None:
         assert ap.arm().result == mavlink.MAV_RESULT_FAILED
         ap.pump(0.2)
         assert any("Mode not armable" in text for text in ap.texts)
-        assert ap.set_mode_ardupilot(6).result == mavlink.MAV_RESULT_FAILED  # RTL not emulated
+        assert ap.set_mode_ardupilot(3).result == mavlink.MAV_RESULT_FAILED  # AUTO: no mission
+        assert ap.set_mode_ardupilot(26).result == mavlink.MAV_RESULT_FAILED  # not emulated
         assert ap.set_mode_ardupilot(4).result == ACCEPTED
         assert ap.takeoff(2.0).result == mavlink.MAV_RESULT_FAILED  # not armed
         px4 = clients(px4_fleet.ports[1], 1)
@@ -214,14 +214,17 @@ def test_mode_and_arm_refusals(clients) -> None:
         px4.pump(0.2)
         assert any("Offboard" in text for text in px4.texts)
         assert px4.set_mode_px4(PX4Main.POSCTL).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        assert px4.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == (
-            mavlink.MAV_RESULT_UNSUPPORTED
+        assert px4.set_mode_px4(PX4Main.AUTO, PX4Sub.MISSION).result == (
+            mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # no valid mission
         )
+        assert px4.command(mavlink.MAV_CMD_DO_SET_ROI).result == mavlink.MAV_RESULT_UNSUPPORTED
 
 
-def count_messages(client: GcsClient, kind: str, duration: float) -> int:
-    """How many ``kind`` messages ``client`` receives in ``duration`` wall seconds."""
-    return sum(message.get_type() == kind for message in client.pump(duration))
+def wait_heartbeats(client: GcsClient, count: int) -> None:
+    """``count`` more HEARTBEATs arrive (each within a generous wall-clock bound: the rate
+    itself is checked on simulated time in tests/test_mavlink_vehicle.py)."""
+    for _ in range(count):
+        client.wait("HEARTBEAT", 5.0)
 
 
 def test_heartbeat_interval_is_refused_and_every_client_keeps_its_heartbeat(clients) -> None:
@@ -232,47 +235,50 @@ def test_heartbeat_interval_is_refused_and_every_client_keeps_its_heartbeat(clie
         for interval in (-1, 0, 100_000):
             ack = first.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, heartbeat, interval)
             assert ack.result == mavlink.MAV_RESULT_DENIED
-        # 1 Hz of simulation time is SPEEDUP Hz on the wall clock.
-        assert abs(count_messages(first, "HEARTBEAT", 1.0) - SPEEDUP) <= 1
+        wait_heartbeats(first, 3)
         second = clients(fleet.ports[1], 1)
         assert second.connect(timeout=1.0).get_srcSystem() == 1  # a newcomer is greeted
-        assert abs(count_messages(second, "HEARTBEAT", 1.0) - SPEEDUP) <= 1
+        wait_heartbeats(second, 3)
+        wait_heartbeats(first, 1)
 
 
-def count_by_type(group: list[GcsClient], duration: float) -> list[dict[str, int]]:
-    """Messages of each type every client of ``group`` receives in ``duration`` wall seconds."""
-    counts: list[dict[str, int]] = [{} for _ in group]
-    for client in group:
-        client.pump(0.0)  # what arrived before the window does not count
-    end = time.monotonic() + duration
-    while time.monotonic() < end:
-        for client, count in zip(group, counts, strict=True):
-            for message in client.pump(0.0):
-                count[message.get_type()] = count.get(message.get_type(), 0) + 1
-        time.sleep(0.002)
-    return counts
+def message_interval(client: GcsClient, message_id: int) -> int:
+    """The interval (us) the vehicle streams ``message_id`` at on this client's link (the
+    reply goes to every client, like all replies: ask one client at a time)."""
+    client.pump(0.3)  # replies go to every client: drop those to earlier requests
+    for _ in range(3):  # the reply follows the COMMAND_ACK; UDP may drop either
+        client.conn.mav.command_long_send(
+            1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, message_id, 0, 0, 0, 0, 0, 0
+        )
+        try:
+            reply = client.wait("MESSAGE_INTERVAL", 2.0, lambda m: m.message_id == message_id)
+        except AssertionError:
+            continue
+        return reply.interval_us
+    raise AssertionError(f"no MESSAGE_INTERVAL for message {message_id}")
 
 
 def test_stream_rates_are_per_client(clients) -> None:
-    """A second GCS asking for 4 Hz streams leaves the first one's feed alone."""
-    with SitlFleet(count=1, base_port=0) as fleet:  # real time: rates are wall-clock Hz
+    """A second GCS asking for 4 Hz streams leaves the first one's feed alone: the rates are
+    kept per address (GET_MESSAGE_INTERVAL on each link says so), and both get their streams.
+    The counts per simulated second are checked in process (test_stream_rates_are_per_link)."""
+    with SitlFleet(count=1, base_port=0, speedup=SPEEDUP) as fleet:
         backend = clients(fleet.ports[1], 1)
         backend.connect()
         local = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
         ack = backend.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, local, 1e6 / 30)
         assert ack.result == ACCEPTED
-        backend.pump(0.2)  # the new rate settles
-        (before,) = count_by_type([backend], 2.0)
-        assert before["LOCAL_POSITION_NED"] == pytest.approx(60, rel=0.15)
         mavproxy = clients(fleet.ports[1], 1)
         mavproxy.connect()
         mavproxy.conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_ALL, 4, 1)
-        mavproxy.pump(0.2)
-        after, theirs = count_by_type([backend, mavproxy], 2.0)
-        for kind in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT"):
-            assert after[kind] == pytest.approx(before[kind], rel=0.15), kind
-        assert theirs["LOCAL_POSITION_NED"] == pytest.approx(8, abs=2)
-        assert theirs["GLOBAL_POSITION_INT"] == pytest.approx(8, abs=2)
+        mavproxy.wait("LOCAL_POSITION_NED", 5.0)
+        backend.wait("LOCAL_POSITION_NED", 5.0)
+        assert message_interval(backend, local) == 33_333
+        assert message_interval(mavproxy, local) == 250_000
+        global_position = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+        assert message_interval(mavproxy, global_position) == 250_000
+        default = StreamRates().global_position_int
+        assert message_interval(backend, global_position) == round(1e6 / default)
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))
@@ -282,12 +288,16 @@ def test_sys_status_geofence_bit_over_udp(autopilot: Autopilot, clients) -> None
         client.connect()
         status = client.wait("SYS_STATUS", 2.0)
         fence = mavlink.MAV_SYS_STATUS_GEOFENCE
-        for bits in ("present", "enabled", "health"):
+        for bits in ("present", "health"):  # MAVProxy reads a clear health bit as a breach
             assert getattr(status, f"onboard_control_sensors_{bits}") & fence, bits
+        assert not status.onboard_control_sensors_enabled & fence  # nothing enabled at boot
+        if autopilot is Autopilot.ARDUPILOT:  # FENCE_ENABLE by command
+            assert client.command(mavlink.MAV_CMD_DO_FENCE_ENABLE, 1).result == ACCEPTED
+            client.wait("SYS_STATUS", 3.0, lambda m: m.onboard_control_sensors_enabled & fence)
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))
-def test_mission_fence_and_rally_downloads_are_empty(autopilot: Autopilot, clients) -> None:
+def test_mission_fence_and_rally_downloads_of_a_new_vehicle(autopilot: Autopilot, clients) -> None:
     with SitlFleet(count=1, autopilot=autopilot, base_port=0, speedup=SPEEDUP) as fleet:
         client = clients(fleet.ports[1], 1)
         client.connect()
@@ -298,7 +308,15 @@ def test_mission_fence_and_rally_downloads_are_empty(autopilot: Autopilot, clien
         ):
             client.conn.mav.mission_request_list_send(1, 1, mission_type)
             count = client.wait("MISSION_COUNT", 2.0, lambda m, t=mission_type: m.mission_type == t)
-            assert (count.count, count.target_system, count.target_component) == (0, 255, 190)
+            home = (
+                autopilot is Autopilot.ARDUPILOT
+                and mission_type == mavlink.MAV_MISSION_TYPE_MISSION
+            )
+            assert (count.count, count.target_system, count.target_component) == (
+                int(home),
+                255,
+                190,
+            )
 
 
 @pytest.mark.parametrize("autopilot", list(Autopilot))
@@ -425,7 +443,9 @@ def test_fuzz_random_datagrams_and_messages_then_heartbeat_and_arm(
         vehicle = fleet.vehicle(1)
         client = clients(fleet.ports[1], 1)
         client.connect()
-        kinds = vehicle.inspect(lambda v: v.handled_message_types)
+        # SETUP_SIGNING with a random key would lock this unsigned client out (as on
+        # ArduPilot): the signing fuzz test covers it.
+        kinds = vehicle.inspect(lambda v: v.handled_message_types) - {"SETUP_SIGNING"}
         commands = vehicle.inspect(lambda v: v.handled_commands)
         names = vehicle.inspect(lambda v: v.config.make_param_table().names)
         fuzzer = MessageFuzzer(rng, kinds, commands, names)
@@ -567,3 +587,35 @@ def test_cli_runs_for_a_duration_and_exits_cleanly(capsys) -> None:
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [line["event"] for line in lines] == ["ready", "stopped"]
     assert len(lines[0]["vehicles"]) == 2
+
+
+def test_signing_over_udp_keeps_out_clients_without_the_key(clients) -> None:
+    """`hetcov sitl --signing-key`: pymavlink with the key arms and flies; without it, or with
+    a wrong one, nothing is acknowledged, the vehicle does not move, and the vehicle counts
+    every message as rejected."""
+    key = hashlib.sha256(b"udp signing test").digest()
+    with SitlFleet(count=1, base_port=0, speedup=SPEEDUP, signing_key=key) as fleet:
+        for wrong in (None, hashlib.sha256(b"a wrong key").digest()):
+            intruder = clients(fleet.ports[1], 1)
+            if wrong is not None:
+                intruder.conn.setup_signing(wrong, sign_outgoing=True)
+            intruder.heartbeat()
+            for _ in range(3):
+                intruder.conn.mav.command_long_send(
+                    1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0
+                )
+                intruder.conn.mav.command_long_send(
+                    1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 21196, 0, 0, 0, 0, 0
+                )
+            with pytest.raises(AssertionError, match="no COMMAND_ACK"):
+                intruder.wait("COMMAND_ACK", 1.0)
+        snapshot = fleet.vehicle(1).snapshot()
+        assert not snapshot.armed and snapshot.mode == "STABILIZE"
+        assert fleet.vehicle(1).counters().signing_rejected >= 14
+        owner = clients(fleet.ports[1], 1)
+        owner.conn.setup_signing(key, sign_outgoing=True)
+        assert owner.connect().get_srcSystem() == 1
+        take_off(owner, Autopilot.ARDUPILOT, 2.0)
+        wait_height(owner, 2.0)
+        assert owner.conn.mav.signing.goodsig_count > 0 and owner.conn.mav.signing.badsig_count == 0
+        land_and_wait_disarm(owner)
