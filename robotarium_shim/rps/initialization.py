@@ -1,26 +1,33 @@
 """rps 2.x start-up: drive the robots from their chargers to the initial conditions.
 
-The algorithm is rps 2.x's (``Robotarium.initialize``): every robot is steered to its
-pose by the 2.x hybrid pose controller (turn rate <= pi/3; its phase memory as in rps)
-through the 2.x unicycle barrier certificate, until every robot is within 5 cm and
-0.2 rad of its pose.  A robot that has been away from its pose for more than 150 steps
-without moving 10 cm from where it last made progress, and whose own command to its
-pose is larger than 0.1 (a small command counts as progress, as in rps), gets a random
-waypoint within 25 cm (inside the arena) until it has moved 10 cm; a robot whose
-waypoint has not got it moving after another 150 steps gets a new one.
+Parity (the default) is rps 2.x's ``Robotarium.initialize`` (``rps/robotarium.py``) step
+for step, its quirks included:
 
-In parity mode (the default) the utilities are rps 2.x's (its loosely solved QP) and
-the random numbers come from ``np.random`` exactly where rps draws them: the initial
-waypoints ``generate_random_poses(N, 0.4, 2.75, 1.75)`` and three ``uniform`` calls
-per new waypoint.  Under ``--improved`` the certificate is hetcov's and the waypoints
-come from a private fixed-seed generator, leaving the script's stream untouched.
+* every robot is steered to its pose by the 2.x hybrid pose controller (turn rate
+  <= pi/3, its stored phase reset whenever it is called for another number of robots,
+  which the per-robot calls below do) through the 2.x unicycle barrier certificate,
+  until every robot is within 5 cm and 0.2 rad of its pose;
+* the robots the deadlock logic looks at are ``arange(N)[~isin(arange(N), at_pose(...)[1])]``;
+  ``at_pose`` returns a *boolean mask* there, so ``isin`` compares robot numbers with
+  ``False``/``True``: robot 0 is skipped whenever some robot is away from its pose,
+  robot 1 whenever some robot is at its pose, and every other robot is looked at
+  whether it is at its pose or not (its timer keeps being reset while it is there);
+* a robot looked at that has been 150 steps without moving 10 cm from where it last made
+  progress gets a random waypoint within 25 cm (three ``np.random.uniform`` draws, the
+  bounds passed swapped as rps passes them) until it has moved 10 cm; one whose waypoint
+  has not got it moving after another 150 steps gets a new one; a small own command to
+  its pose (norm <= 0.1) counts as progress;
+* the first waypoints are ``generate_random_poses(N, 0.4, 2.75, 1.75)`` (drawn, never
+  used before they are replaced); rps has no step limit (the shim stops with
+  ``RuntimeError`` after ``max_steps``).
 
-One guard is added (both modes): rps resets a robot's stall timer whenever its own
-command is small, so a robot held a few centimetres from its pose by a neighbour's
-barrier can wait forever; here such a robot still gets a waypoint after
-:data:`NEAR_STALL_STEPS` steps without reaching its pose.  The drive runs through the
-``Robotarium``'s own ``get_poses`` / ``set_velocities`` / ``step`` (call-order rules
-hold, the steps count towards the run's duration, no errors are counted while it runs).
+Under ``--improved`` the drive is hetcov's: only robots away from their pose are looked
+at, the controller keeps each robot's phase, the certificate is hetcov's, a robot held
+near its pose by a neighbour's barrier gets a waypoint after :data:`NEAR_STALL_STEPS`
+steps, and the waypoints come from a private fixed-seed generator (the script's random
+stream is not touched).  The drive runs through the ``Robotarium``'s own ``get_poses`` /
+``set_velocities`` / ``step`` (call-order rules hold, the steps count towards the run's
+duration, no errors are counted while it runs).
 """
 
 from __future__ import annotations
@@ -39,7 +46,8 @@ DEADLOCK_DISTANCE = 0.1
 SMALL_COMMAND = 0.1
 WAYPOINT_REACH = 0.25
 WAYPOINT_SEED = 20260
-#: Steps a robot may stall near its pose (small command, no arrival) before it gets a waypoint.
+#: --improved: steps a robot may stall near its pose (small command, no arrival) before it
+#: gets a waypoint (rps has no such guard).
 NEAR_STALL_STEPS = 4 * DEADLOCK_STEPS
 
 
@@ -57,11 +65,12 @@ def _utilities() -> tuple[Any, Any, Any]:
             position_error=0.05,
             rotation_error=0.1,
         )
-    return barrier, controller, create_at_pose(position_error=0.05, rotation_error=0.2)
+        at_pose = create_at_pose(position_error=0.05, rotation_error=0.2)
+    return barrier, controller, at_pose
 
 
 def drive_to_initial_conditions(robotarium: Any, target: Array, max_steps: int) -> int:
-    """Drive ``robotarium``'s robots to the ``3xN`` poses ``target``; return the steps taken.
+    """Drive ``robotarium``'s robots to the ``3xN`` poses ``target``; return the loop's steps.
 
     Raises:
         RuntimeError: the robots are not all there after ``max_steps`` steps.
@@ -69,22 +78,85 @@ def drive_to_initial_conditions(robotarium: Any, target: Array, max_steps: int) 
     n = robotarium.number_of_robots
     print(f"Initializing {n} robots to initial conditions...")
     label = None
-    if robotarium.axes is not None:
-        label = robotarium.axes.text(
+    axes = getattr(robotarium, "_hetcov_axes", None)
+    if axes is not None:
+        label = axes.text(
             0, -0.5, "...INITIALIZING...", color="b", fontweight="bold",
             ha="center", va="center", zorder=999,
         )  # fmt: skip
+    drive = _hetcov_drive if defaults.current().improved else _rps_drive
+    step = drive(robotarium, target, max_steps)
+    print("At initial conditions... Starting Experiment")
+    if label is not None:
+        label.remove()
+    return step
+
+
+def _stuck(x: Array, target: Array, at_pose: Any, max_steps: int) -> RuntimeError:
+    missing = np.flatnonzero(~at_pose(x, target)[1]).tolist()
+    return RuntimeError(
+        f"robots {missing} did not reach their initial conditions in {max_steps} steps; "
+        "are the initial conditions reachable (inside the arena, about 0.25 m apart)?"
+    )
+
+
+def _rps_drive(robotarium: Any, target: Array, max_steps: int) -> int:
+    """rps 2.x's loop, as its source has it (see the module docstring)."""
+    from robotarium_shim.rps.utilities.misc import generate_random_poses
+
+    n = robotarium.number_of_robots
     barrier, controller, at_pose = _utilities()
-    if defaults.current().improved:
-        rng: Any = np.random.RandomState(WAYPOINT_SEED)
-    else:
-        from robotarium_shim.rps.utilities.misc import generate_random_poses
-
-        rng = np.random  # rps's draws, in rps's order
-        if n > 0:
-            generate_random_poses(n, spacing=0.4, width=2.75, height=1.75)  # rps's first waypoints
     bounds = robotarium.spec.bounds
+    x = robotarium.get_poses()
+    step = 0
+    timers = np.zeros(n, dtype=np.int64)
+    anchor = x.copy()
+    waypointing = np.zeros(n, dtype=bool)
+    waypoints = (
+        generate_random_poses(n, spacing=0.4, width=2.75, height=1.75) if n else np.zeros((3, 0))
+    )
+    ids = np.arange(n)
+    robotarium.step()
+    while not at_pose(x, target)[0]:
+        if step >= max_steps:
+            raise _stuck(x, target, at_pose, max_steps)
+        x = robotarium.get_poses()
+        dxu = controller(x, target)
+        mask = at_pose(x, target)[1]
+        for i in ids[~np.isin(ids, mask)]:  # rps's mix-up of a mask with indices, kept
+            moved = np.linalg.norm(anchor[:2, i] - x[:2, i])
+            if waypointing[i]:
+                dxu[:, i] = controller(x[:, i].reshape(-1, 1), waypoints[:, i].reshape(-1, 1))[:, 0]
+                if moved > DEADLOCK_DISTANCE:
+                    waypointing[i] = False
+                elif step - timers[i] > DEADLOCK_STEPS:
+                    waypoints[:, i] = _waypoint(np.random, x[:, i], bounds)
+                    timers[i] = step
+            elif step - timers[i] > DEADLOCK_STEPS and moved < DEADLOCK_DISTANCE:
+                waypointing[i] = True
+                waypoints[:, i] = _waypoint(np.random, x[:, i], bounds)
+                timers[i] = step
+            elif (
+                moved > DEADLOCK_DISTANCE
+                or np.linalg.norm(
+                    controller(x[:, i].reshape(-1, 1), target[:, i].reshape(-1, 1))[:, 0]
+                )
+                <= SMALL_COMMAND
+            ):
+                timers[i] = step
+                anchor[:, i] = x[:, i].copy()
+        step += 1
+        robotarium.set_velocities(ids, barrier(dxu, x))
+        robotarium.step()
+    return step
 
+
+def _hetcov_drive(robotarium: Any, target: Array, max_steps: int) -> int:
+    """The --improved drive (see the module docstring)."""
+    n = robotarium.number_of_robots
+    barrier, controller, at_pose = _utilities()
+    rng = np.random.RandomState(WAYPOINT_SEED)
+    bounds = robotarium.spec.bounds
     x = robotarium.get_poses()
     timers = np.zeros(n, dtype=np.int64)
     arrived_at = np.zeros(n, dtype=np.int64)  # last step each robot was at its pose
@@ -95,11 +167,7 @@ def drive_to_initial_conditions(robotarium: Any, target: Array, max_steps: int) 
     robotarium.step()
     while not at_pose(x, target)[0]:
         if step >= max_steps:
-            missing = np.flatnonzero(~at_pose(x, target)[1]).tolist()
-            raise RuntimeError(
-                f"robots {missing} did not reach their initial conditions in {max_steps} steps; "
-                "are the initial conditions reachable (inside the arena, about 0.25 m apart)?"
-            )
+            raise _stuck(x, target, at_pose, max_steps)
         x = robotarium.get_poses()
         dxu = controller(x, target)
         there = at_pose(x, target)[1]
@@ -127,9 +195,6 @@ def drive_to_initial_conditions(robotarium: Any, target: Array, max_steps: int) 
         step += 1
         robotarium.set_velocities(np.arange(n), barrier(dxu, x))
         robotarium.step()
-    print("At initial conditions... Starting Experiment")
-    if label is not None:
-        label.remove()
     return step
 
 
