@@ -32,6 +32,11 @@ class SimBackend(Backend):
     def command(self, velocities: Array) -> None:
         self._commands = np.array(velocities, dtype=np.float64)
 
+    def place(self, poses: Array) -> None:
+        """Put the robots at ``poses`` (``3xN``): classic rps integrates the pose array a
+        script may have changed in place, so the front end hands it back here."""
+        self._poses = np.array(poses, dtype=np.float64)
+
     def advance(self) -> None:
         self._poses = integrate_unicycle(
             self._poses, self._commands, self.time_step, self.rps_order

@@ -31,6 +31,10 @@ class RobotariumDefaults:
         improved: use hetcov's improved utilities (exact certificates with wheel limits,
             rps's bugs fixed) instead of the generation's own behaviour (``--improved``;
             see :mod:`robotarium_shim.rps.parity`).
+        classic_errors: the error dict every classic ``Robotarium`` of this run shares, as
+            classic rps shares one (the mutable default of ``RobotariumABC._validate``);
+            ``hetcov robotarium run`` gives each run a new one.  None (outside a run, and
+            under ``--improved``): each object counts its own errors.
     """
 
     generation: str = "classic"
@@ -39,6 +43,7 @@ class RobotariumDefaults:
     force_no_figure: bool = False
     force_no_real_time: bool = False
     improved: bool = False
+    classic_errors: dict | None = None
 
     def __post_init__(self) -> None:
         if self.generation not in GENERATIONS:

@@ -78,7 +78,7 @@ def drive_to_initial_conditions(robotarium: Any, target: Array, max_steps: int) 
     n = robotarium.number_of_robots
     print(f"Initializing {n} robots to initial conditions...")
     label = None
-    axes = getattr(robotarium, "_hetcov_axes", None)
+    axes = getattr(robotarium, "_hc_axes", None)
     if axes is not None:
         label = axes.text(
             0, -0.5, "...INITIALIZING...", color="b", fontweight="bold",

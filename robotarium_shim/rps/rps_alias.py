@@ -12,6 +12,12 @@ answers every import of ``rps`` or ``rps.<name>``:
                               in :data:`UTILITY_MODULES`
 ============================  ==================================================
 
+Given a ``generation`` (what ``hetcov robotarium run`` does in parity mode), each of those
+names is instead a view holding exactly the names that generation's rps module has
+(:mod:`robotarium_shim.rps.rps_names`): a classic script importing a 2.x-only name gets
+the ``ImportError`` real classic gives, and ``rps.utilities.sensors`` (2.x) or
+``rps.utilities.barrier_certificates2`` (classic) exist only in their generation.
+
 ``rps.examples`` is the folder of examples the running script sits in (the nearest
 folder named ``examples`` above it, given as ``examples_dir``), so an official example
 that imports a helper beside it (``from rps.examples.state_estimation... import X``)
@@ -81,9 +87,10 @@ class _ExistingModuleLoader(importlib.abc.Loader):
 
 
 class _AliasFinder(importlib.abc.MetaPathFinder):
-    def __init__(self, examples_dir: str | None = None) -> None:
+    def __init__(self, examples_dir: str | None = None, generation: str | None = None) -> None:
         self.active = True
         self.examples_dir = examples_dir
+        self.generation = generation
 
     def find_spec(
         self,
@@ -101,6 +108,8 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
             if fullname.startswith("rps.examples."):
                 return None  # found below rps.examples.__path__ by the path finder
         target_name = shim_module_name(fullname)
+        if self.generation is not None:
+            return self._view_spec(fullname, target_name)
         if target_name is None:
             raise ModuleNotFoundError(
                 f"No module named {fullname!r}: robotarium_shim provides rps, rps.robotarium, "
@@ -109,6 +118,38 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
             )
         module = importlib.import_module(target_name)
         return importlib.util.spec_from_loader(fullname, _ExistingModuleLoader(module))
+
+    def _view_spec(self, fullname: str, target_name: str | None) -> importlib.machinery.ModuleSpec:
+        from robotarium_shim.rps.rps_names import module_view, modules_of
+
+        assert self.generation is not None
+        view = None if target_name is None else module_view(fullname, self.generation, target_name)
+        if view is None:
+            known = fullname in modules_of(self.generation)
+            why = (
+                "robotarium_shim does not provide it"
+                if known
+                else f"rps {self.generation} has no such module"
+            )
+            raise ModuleNotFoundError(f"No module named {fullname!r} ({why})", name=fullname)
+        spec = importlib.util.spec_from_loader(
+            fullname, _ViewLoader(view), is_package=hasattr(view, "__path__")
+        )
+        assert spec is not None
+        return spec
+
+
+class _ViewLoader(importlib.abc.Loader):
+    """Loads a generation's view module (built ready by :func:`module_view`)."""
+
+    def __init__(self, module: ModuleType) -> None:
+        self.module = module
+
+    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
+        return self.module
+
+    def exec_module(self, module: ModuleType) -> None:
+        """Nothing to run: the view is complete."""
 
 
 def _take_rps_modules() -> dict[str, ModuleType]:
@@ -123,8 +164,8 @@ class RpsAlias:
 
     _active: RpsAlias | None = None
 
-    def __init__(self, examples_dir: str | None = None) -> None:
-        self._finder = _AliasFinder(examples_dir)
+    def __init__(self, examples_dir: str | None = None, generation: str | None = None) -> None:
+        self._finder = _AliasFinder(examples_dir, generation)
         self._originals: dict[str, ModuleType] = {}
         self.installed = False
 

@@ -11,16 +11,18 @@ For the duration of the run, in this process only:
 
 Everything is restored afterwards, also when the script fails.
 
-``generation="auto"`` looks at the script's source: one that calls ``.debug()`` (the
-2.x end-of-run call; classic rps has no such method) runs as 2.x, any other as classic.
-A 2.x-only constructor keyword still selects 2.x for that object.
+``generation="auto"`` reads the script's source (:mod:`robotarium_shim.rps.detect`): the
+names it imports, the attributes it reads and the methods it calls that only one
+generation has decide; the decision and its reason go to stderr; a script that uses
+names of both is refused (:class:`GenerationError`, naming ``--generation``).  In parity
+mode the ``rps`` modules then hold exactly that generation's names, and classic objects
+share one error dict for the run, as classic rps's do.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import re
 import runpy
 import sys
 from collections.abc import Iterator, Mapping, Sequence
@@ -28,16 +30,31 @@ from pathlib import Path
 from typing import Any
 
 from robotarium_shim.rps import defaults
+from robotarium_shim.rps.detect import Detection, detect_generation
 from robotarium_shim.rps.generations import GENERATIONS
 from robotarium_shim.rps.rps_alias import RpsAlias
 
-_DEBUG_CALL = re.compile(r"\.\s*debug\s*\(")
+
+class GenerationError(ValueError):
+    """The script uses names of both rps generations: ``--generation`` must choose."""
 
 
-def detect_generation(source: str) -> str:
-    """``"2.x"`` if ``source`` calls ``.debug(...)`` (outside comments), else ``"classic"``."""
-    code = "\n".join(line.split("#", 1)[0] for line in source.splitlines())
-    return "2.x" if _DEBUG_CALL.search(code) else "classic"
+def script_generation(path: Path) -> tuple[str, Detection]:
+    """The generation ``path`` is written for and the detection behind it.
+
+    Raises:
+        GenerationError: it uses names of both generations.
+    """
+    try:
+        found = detect_generation(path.read_text(encoding="utf-8", errors="replace"), str(path))
+    except SyntaxError:
+        return "classic", Detection("classic")  # runpy reports the syntax error
+    if found.generation is None:
+        raise GenerationError(
+            f"{path.name}: cannot tell which rps generation it is written for: "
+            f"{found.reason}; choose one with --generation classic or --generation 2.x"
+        )
+    return found.generation, found
 
 
 def examples_folder(script: Path) -> str | None:
@@ -92,13 +109,15 @@ def run_script(
     Raises:
         FileNotFoundError: no such script.
         ValueError: unknown generation.
+        GenerationError: ``generation="auto"`` and the script uses names of both.
         SystemExit: the script called ``sys.exit``; any exception the script raised.
     """
     path = Path(script).resolve()
     if not path.is_file():
         raise FileNotFoundError(f"no such Robotarium script: {script}")
     if generation == "auto":
-        generation = detect_generation(path.read_text(encoding="utf-8", errors="replace"))
+        generation, found = script_generation(path)
+        print(f"hetcov: running {path.name} as rps {generation}: {found.reason}", file=sys.stderr)
     if generation not in GENERATIONS:
         raise ValueError(f"generation must be 'auto', 'classic' or '2.x', got {generation!r}")
     if not isinstance(backend, str) or not backend:
@@ -110,9 +129,11 @@ def run_script(
         force_no_figure=bool(no_figure),
         force_no_real_time=bool(no_real_time),
         improved=bool(improved),
+        classic_errors=None if improved else {},
     )
     compat = _numpy_aliases() if generation == "classic" else contextlib.nullcontext()
-    with _script_context(path, argv), RpsAlias(examples_folder(path)), settings, compat:
+    alias = RpsAlias(examples_folder(path), None if improved else generation)
+    with _script_context(path, argv), alias, settings, compat:
         return runpy.run_path(str(path), run_name="__main__")
 
 

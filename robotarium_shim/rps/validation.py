@@ -10,7 +10,8 @@ Both count on the poses the step starts from and the commands it was given:
   +1 per step in which any wheel of the *raw* commands exceeds 12.5 rad/s (base 0.11 m);
   nothing is counted while the robots drive to their initial conditions.
 
-Counts are kept under the names ``boundary``, ``collision`` and ``actuator`` for both.
+The counts go into rps's own error dict (:func:`add_errors`: each generation's keys);
+:func:`error_counts` reads them back as ``boundary``, ``collision`` and ``actuator``.
 Only differential-drive columns enter the actuator check.
 """
 
@@ -45,52 +46,85 @@ def saturate_wheels(commands: Array, spec: GenerationSpec, unicycle: NDArray[np.
     return out
 
 
-class ErrorCounter:
-    """Classic rps error counts (per robot, per pair, per step)."""
-
-    def __init__(self, spec: GenerationSpec) -> None:
-        self.spec = spec
-        self.counts = {"boundary": 0, "collision": 0, "actuator": 0}
-
-    def _outside(self, poses: Array) -> NDArray[np.bool_]:
-        x0, x1, y0, y1 = self.spec.bounds
-        x, y = poses[0], poses[1]
-        return (x < x0) | (x > x1) | (y < y0) | (y > y1)
-
-    def _close_pairs(self, poses: Array) -> int:
-        n = poses.shape[1]
-        if n < 2:
-            return 0
-        offset = self.spec.collision_offset
-        cx = poses[0] + offset * np.cos(poses[2])
-        cy = poses[1] + offset * np.sin(poses[2])
-        i, j = np.triu_indices(n, k=1)
-        dx, dy = cx[i] - cx[j], cy[i] - cy[j]
-        d = np.sqrt(dx * dx + dy * dy)
-        return int(np.count_nonzero(d <= self.spec.collision_diameter))
-
-    def _over_limit(self, commands: Array, unicycle: NDArray[np.bool_]) -> bool:
-        if not np.any(unicycle):
-            return False
-        wheels = wheel_speeds(commands[:, unicycle], self.spec)
-        return bool(np.any(np.abs(wheels) > self.spec.max_wheel_velocity))
-
-    def check(self, poses: Array, commands: Array, unicycle: NDArray[np.bool_]) -> None:
-        """Count the errors of one step starting at ``poses`` with ``commands``."""
-        self.counts["boundary"] += int(np.count_nonzero(self._outside(poses)))
-        self.counts["collision"] += self._close_pairs(poses)
-        self.counts["actuator"] += int(self._over_limit(commands, unicycle))
+#: rps's own keys of its error dict (``Robotarium._errors``), per generation.
+CLASSIC_KEYS = {"boundary": "boundary", "collision": "collision", "actuator": "actuator"}
+CLASSIC_STRINGS = {
+    "boundary": "iteration(s) robots were outside the boundaries.",
+    "collision": "iteration(s) where robots collided.",
+    "actuator": "iteration(s) where the actuator limits were exceeded.",
+}
+GEN2_KEYS = {
+    "boundary": "robots_outside_boundaries",
+    "collision": "robots_too_close",
+    "actuator": "exceeded_actuator_limits",
+}
 
 
-class Gen2ErrorCounter(ErrorCounter):
-    """rps 2.x error counts (boundary once per step, offset collision centres)."""
-
-    def check(self, poses: Array, commands: Array, unicycle: NDArray[np.bool_]) -> None:
-        self.counts["boundary"] += int(bool(np.any(self._outside(poses))))
-        self.counts["collision"] += self._close_pairs(poses)
-        self.counts["actuator"] += int(self._over_limit(commands, unicycle))
+def _outside(poses: Array, spec: GenerationSpec) -> NDArray[np.bool_]:
+    x0, x1, y0, y1 = spec.bounds
+    x, y = poses[0], poses[1]
+    return (x < x0) | (x > x1) | (y < y0) | (y > y1)
 
 
-def error_counter(spec: GenerationSpec) -> ErrorCounter:
-    """The counter of ``spec``'s generation."""
-    return Gen2ErrorCounter(spec) if spec.name == "2.x" else ErrorCounter(spec)
+def _close_pairs(poses: Array, spec: GenerationSpec) -> int:
+    n = poses.shape[1]
+    if n < 2:
+        return 0
+    offset = spec.collision_offset
+    cx = poses[0] + offset * np.cos(poses[2])
+    cy = poses[1] + offset * np.sin(poses[2])
+    i, j = np.triu_indices(n, k=1)
+    dx, dy = cx[i] - cx[j], cy[i] - cy[j]
+    d = np.sqrt(dx * dx + dy * dy)
+    return int(np.count_nonzero(d <= spec.collision_diameter))
+
+
+def _over_limit(commands: Array, unicycle: NDArray[np.bool_], spec: GenerationSpec) -> bool:
+    if not np.any(unicycle):
+        return False
+    wheels = wheel_speeds(commands[:, unicycle], spec)
+    return bool(np.any(np.abs(wheels) > spec.max_wheel_velocity))
+
+
+def step_errors(
+    poses: Array, commands: Array, unicycle: NDArray[np.bool_], spec: GenerationSpec
+) -> dict[str, int]:
+    """The errors one step starting at ``poses`` with ``commands`` adds, by kind.
+
+    classic: robots outside, pairs too close, 1 if a wheel is over its limit; 2.x: 1 if
+    any robot is outside, pairs too close (offset centres), 1 if a wheel is over.
+    """
+    outside = int(np.count_nonzero(_outside(poses, spec)))
+    if spec.name == "2.x":
+        outside = int(outside > 0)
+    return {
+        "boundary": outside,
+        "collision": _close_pairs(poses, spec),
+        "actuator": int(_over_limit(commands, unicycle, spec)),
+    }
+
+
+def add_errors(errors: dict, new: dict[str, int], generation: str) -> dict:
+    """Add ``new`` (by kind) into rps's error dict ``errors`` as that generation keeps it.
+
+    classic (``RobotariumABC._validate``): keys ``boundary``/``collision``/``actuator``, and
+    with the first count of a kind its ``<kind>_string``; 2.x (``ARobotarium._validate``):
+    ``robots_outside_boundaries``/``robots_too_close``/``exceeded_actuator_limits``.  A
+    kind appears once it has been counted.  Returns ``errors``.
+    """
+    keys = GEN2_KEYS if generation == "2.x" else CLASSIC_KEYS
+    for kind in ("boundary", "collision", "actuator"):
+        if new[kind] <= 0:
+            continue
+        key = keys[kind]
+        if generation != "2.x" and key not in errors:
+            errors[key] = 0
+            errors[f"{key}_string"] = CLASSIC_STRINGS[kind]
+        errors[key] = errors.get(key, 0) + new[kind]
+    return errors
+
+
+def error_counts(errors: dict, generation: str) -> dict[str, int]:
+    """rps's error dict as ``{"boundary", "collision", "actuator"}`` counts."""
+    keys = GEN2_KEYS if generation == "2.x" else CLASSIC_KEYS
+    return {kind: int(errors.get(key, 0)) for kind, key in keys.items()}
