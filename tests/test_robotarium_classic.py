@@ -191,6 +191,9 @@ def test_generation_choice():
         assert Robotarium(**kw, generation="classic").generation == "classic"
     r = Robotarium(**kw, show_figure=False)
     assert r.boundaries == [-1.6, -1, 3.2, 2] and r.base_length == 0.105
+    assert not hasattr(r, "BASE_LENGTH") and not hasattr(r, "debug")  # classic names only
+    with defaults.using(improved=True):
+        r = Robotarium(**kw, show_figure=False)
     assert r.BASE_LENGTH == 0.105 and list(r.BOUNDARIES) == [-1.6, 1.6, -1.0, 1.0]
 
 
@@ -210,7 +213,7 @@ def test_figure_draws_robots_and_pacing_waits(monkeypatch):
     np.testing.assert_allclose(np.array(centres).T, x[:2])
     with defaults.using(force_no_figure=True, force_no_real_time=True):
         quiet = Robotarium(number_of_robots=1, show_figure=True)
-    assert quiet.axes is None and quiet.sim_in_real_time is False
+    assert quiet.axes == [] and quiet.sim_in_real_time is False  # classic rps: [] without figure
     matplotlib.pyplot.close("all")
 
 

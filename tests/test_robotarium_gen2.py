@@ -48,8 +48,12 @@ class Reference2x:
             for j in range(i + 1, n):
                 if np.linalg.norm(c[:, i] - c[:, j]) <= 0.135:
                     self.errors["collision"] += 1
-        wheels = np.vstack(((2 * self.v[0] - L * self.v[1]), (2 * self.v[0] + L * self.v[1]))) / (
-            2 * R
+        # rps 2.x's _uni_to_diff, in its rounding order: (1 / (2 r)) (2 v -+ l w)
+        wheels = np.vstack(
+            (
+                (1 / (2 * R)) * (2 * self.v[0] - L * self.v[1]),
+                (1 / (2 * R)) * (2 * self.v[0] + L * self.v[1]),
+            )
         )
         if np.any(np.abs(wheels) > WMAX):
             self.errors["actuator"] += 1
@@ -99,7 +103,7 @@ def test_step_follows_the_2x_rules(run):
     np.testing.assert_allclose(ours.get_poses(), ref.poses, atol=1e-12, rtol=0)
     assert ours.errors == ref.errors
     # saturated commands persist in the columns a step did not set, as in rps 2.x
-    np.testing.assert_allclose(ours.velocities, ref.v, atol=1e-12)
+    np.testing.assert_allclose(ours._velocities, ref.v, atol=1e-12)
 
 
 def report(r):
@@ -142,7 +146,15 @@ def test_debug_reports_no_errors_warnings_and_errors():
         "\t Simulation had 1 time steps where robots were too close (potential collision)." in text
     )
     assert "\t Simulation had 1 time steps where robots were outside boundaries." in text
-    assert r.call_at_scripts_end.__doc__ and report(r) == text  # both names, same report
+    assert not hasattr(r, "call_at_scripts_end")  # rps 2.x has debug() only
+    with defaults.using(improved=True):
+        both = gen2(2, np.array([[1.65, 1.7], [0.0, 0.05], [0.0, 0.0]]))
+    both.get_poses()
+    both.set_velocities(np.arange(2), np.zeros((2, 2)))
+    both.step()
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        both.call_at_scripts_end()  # --improved: both names, the same report
+    assert out.getvalue() == text
 
 
 class Recording(SimBackend):
@@ -175,7 +187,7 @@ def test_robots_start_on_chargers_and_are_driven_to_the_initial_conditions(recor
             number_of_robots=n, sim_in_real_time=False, backend=recording_backend, generation="2.x"
         )
     np.testing.assert_allclose(Recording.starts[-1], chargers)
-    np.testing.assert_allclose(r.initial_conditions, ic)
+    np.testing.assert_allclose(r.initial_poses, ic)
     # --improved: the start-up drew nothing from the script's generator
     assert all(
         np.array_equal(a, b) for a, b in zip(np.random.get_state()[1:2], state[1:2], strict=True)
@@ -308,13 +320,14 @@ def test_gen2_attributes_pacing_and_figure(monkeypatch):
     r.step()
     assert len(waits) == 1  # 2.x paces without a figure too
     assert r.BASE_LENGTH == 0.11 and r.COLLISION_DIAMETER == 0.135 and not hasattr(r, "boundaries")
-    assert r._fig is None and r.robot_colormap().name == "tab20"
+    assert not hasattr(r, "_fig") and r.robot_colormap().name == "tab20"  # 2.x: no figure, no _fig
     obstacles = np.array([[[0.0, -0.5], [0.0, 0.5]]])
     f = gen2(
         2, np.zeros((3, 2)), show_figure=True, obstacles=obstacles, show_arena_boundaries=False
     )
-    assert f._axes_handle is f.axes and f._fig is f.figure
-    assert len(f.axes.patches) == 2  # robots only, no arena
+    assert f._axes_handle is f._figure.axes and f._fig is f._figure.figure
+    assert not hasattr(f, "axes") and not hasattr(f, "figure")  # classic's names
+    assert len(f._axes_handle.patches) == 2  # robots only, no arena
     fig_h = f._fig.get_size_inches()[1] * f._fig.dpi
     assert determine_font_size(f, 0.1) == pytest.approx(fig_h * 0.1 / 2.0)
     matplotlib.pyplot.close("all")

@@ -145,7 +145,21 @@ def test_2x_sensors_draw_rps_noise_from_the_global_stream():
     )
 
 
+def _cli_run(script, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run", str(script)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env={"PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"},
+        timeout=120,
+    )
+
+
 def test_rps_examples_private_helpers_and_star_imports(tmp_path):
+    """Each generation's names, as its rps has them: 2.x's private ``_solve_qp`` and
+    ``rps.examples``; classic's ``plt`` leaking through ``from rps.utilities.misc import *``;
+    a 2.x-only name in a classic script fails as it fails in classic rps."""
     helper = tmp_path / "examples" / "state" / "helper.py"
     helper.parent.mkdir(parents=True)
     helper.write_text("VALUE = 42\n")
@@ -156,22 +170,36 @@ def test_rps_examples_private_helpers_and_star_imports(tmp_path):
             from rps.examples.state.helper import VALUE
             from rps.utilities.barrier_certificates import _solve_qp
             from rps.utilities.misc import *
-            import numpy as np
             v = _solve_qp(1, np.array([[0.3], [0.0]]), np.array([[1.0, 0.0]]), np.array([0.1]))
-            print(VALUE, round(float(v[0, 0]), 2), plt.__name__)
+            print(VALUE, round(float(v[0, 0]), 2), "plt" in dir())
             """
         )
     )
-    done = subprocess.run(
-        [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run", str(script)],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        env={"PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"},
-        timeout=120,
-    )
+    done = _cli_run(script, tmp_path)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["42", "0.1", "matplotlib.pyplot"]
+    assert done.stdout.split() == ["42", "0.1", "False"]
+    assert "as rps 2.x: it uses rps.utilities.barrier_certificates._solve_qp" in done.stderr
+    classic = tmp_path / "classic.py"
+    classic.write_text("from rps.utilities.misc import *\nprint(plt.__name__, at_pose.__name__)\n")
+    done = _cli_run(classic, tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["matplotlib.pyplot", "at_pose"]
+    mixed = tmp_path / "mixed.py"
+    mixed.write_text(
+        "from rps.utilities.misc import at_pose\n"
+        "from rps.utilities.barrier_certificates import create_si_barrier_certificate\n"
+    )
+    done = _cli_run(mixed, tmp_path)
+    assert done.returncode == 2
+    assert "choose one with --generation classic or --generation 2.x" in done.stderr
+    forced = subprocess.run(
+        [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run",
+         "--generation", "classic", str(mixed)],
+        capture_output=True, text=True, cwd=tmp_path,
+        env={"PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"}, timeout=120,
+    )  # fmt: skip
+    assert forced.returncode == 1
+    assert "ImportError: cannot import name 'create_si_barrier_certificate'" in forced.stderr
 
 
 def test_2x_start_up_drive_reaches_the_initial_conditions_with_rps_draws():
@@ -180,5 +208,5 @@ def test_2x_start_up_drive_reaches_the_initial_conditions_with_rps_draws():
     with contextlib.redirect_stdout(io.StringIO()):
         r = Robotarium(number_of_robots=4, sim_in_real_time=False, generation="2.x")
     x = r.get_poses()
-    error = np.linalg.norm(x[:2] - r.initial_conditions[:2], axis=0)
+    error = np.linalg.norm(x[:2] - r.initial_poses[:2], axis=0)
     assert np.all(error <= 0.05) and 10 < r.iterations < 3000

@@ -89,7 +89,7 @@ def test_alias_table(name, target):
     ],
 )
 def test_generation_is_detected_from_the_source(source, generation):
-    assert detect_generation(source) == generation
+    assert detect_generation(source).generation == generation
 
 
 # ------------------------------------------------------------------ the runner

@@ -87,7 +87,7 @@ def test_robotarium_arena_moves_the_boundary_check_and_lifts_the_robot_limit():
                    generation="classic", arena=(-3.0, 3.0, -2.0, 2.0))  # fmt: skip
     r.get_poses()
     r.step()
-    assert r._errors.counts["boundary"] == 0
+    assert r.errors["boundary"] == 0
     many = np.vstack((np.linspace(-2.8, 2.8, 60), np.zeros(60), np.zeros(60)))
     Robotarium(60, show_figure=False, sim_in_real_time=False, initial_conditions=many,
                generation="classic", arena=(-3.0, 3.0, -2.0, 2.0))  # fmt: skip

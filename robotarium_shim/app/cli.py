@@ -300,10 +300,20 @@ def _backend_option(text: str) -> tuple[str, object]:
     return key, parsed
 
 
-def _robotarium_run(args: argparse.Namespace) -> int:
+def _script_traceback(exc: BaseException, script: Path) -> None:
+    """Print ``exc`` as ``python script.py`` would: the traceback from the script's own
+    first frame on, without hetcov's and runpy's frames before it."""
     import traceback
 
-    from robotarium_shim.rps.script_runner import run_script
+    tb = exc.__traceback__
+    target = str(script.resolve())
+    while tb is not None and tb.tb_frame.f_code.co_filename != target:
+        tb = tb.tb_next
+    traceback.print_exception(type(exc), exc, tb)
+
+
+def _robotarium_run(args: argparse.Namespace) -> int:
+    from robotarium_shim.rps.script_runner import GenerationError, run_script
 
     try:
         run_script(
@@ -316,7 +326,7 @@ def _robotarium_run(args: argparse.Namespace) -> int:
             no_real_time=args.no_real_time,
             improved=args.improved,
         )
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, GenerationError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
         return 2
     except SystemExit as exc:
@@ -324,8 +334,8 @@ def _robotarium_run(args: argparse.Namespace) -> int:
             return int(exc.code or 0)
         print(exc.code, file=sys.stderr)
         return 1
-    except Exception:  # noqa: BLE001 - report the script's failure like python would
-        traceback.print_exc()
+    except Exception as exc:  # noqa: BLE001 - report the script's failure like python would
+        _script_traceback(exc, args.script)
         return 1
     return 0
 
@@ -360,7 +370,10 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
         "--generation",
         choices=("auto", "classic", "2.x"),
         default="auto",
-        help="rps generation to imitate; auto: 2.x if the script calls .debug(), else classic",
+        help="rps generation to imitate; auto (default): from the names the script uses "
+        "(2.x-only names such as debug() mean 2.x, classic-only ones such as "
+        "call_at_scripts_end() classic; names of both are refused); the decision is printed "
+        "on stderr",
     )
     run.add_argument("--no-figure", action="store_true", help="never open the Robotarium figure")
     run.add_argument(

@@ -236,6 +236,7 @@ class Robotarium:
         self._rps_attributes()
         if self.show_figure:
             self._open_figure(segments)
+        self._hc_render_time = time.perf_counter()  # rps: after the figure is made
         if gen2 and not self._hc_skip:
             from robotarium_shim.rps.initialization import drive_to_initial_conditions
 
