@@ -420,8 +420,16 @@ def _add_check_options(parser: argparse.ArgumentParser, *, main: bool) -> None:
         "--simulator",
         choices=("auto", "rps", "shim"),
         default="auto",
-        help="what runs the submission: the installed PyPI rps, hetcov's shim, or auto "
-        "(rps when installed; default)",
+        help="what runs the submission: the installed PyPI rps (classic), hetcov's shim, or "
+        "auto (default: a classic submission under the PyPI rps when installed, a 2.x one "
+        "under the shim)",
+    )
+    parser.add_argument(
+        "--generation",
+        choices=("auto", "classic", "2.x", "both"),
+        default="auto",
+        help="rps generation to run the submission as, whose verdict decides: auto (default: "
+        "from the names the main file uses), classic, 2.x, or both (one run each)",
     )
 
 
@@ -436,6 +444,7 @@ def _check(folder: Path, args: argparse.Namespace, env: dict[str, str] | None = 
             timeout=args.timeout,
             simulator=args.simulator,
             env=env,
+            generation=args.generation,
         )
     except (NotADirectoryError, ValueError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)

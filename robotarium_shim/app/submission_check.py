@@ -13,10 +13,18 @@ Static rules (nothing of the submission is imported or run):
 * every ``Robotarium(...)`` asks for 1..50 robots, where the count can be read
   statically (a literal, or a module-level constant it names); otherwise a note says so.
 
-Then the folder's files, copied alone into a scratch folder, run under the installed
-PyPI rps (or hetcov's shim when rps is absent, said in a note), headless
-(``MPLBACKEND=Agg``), not in real time and with a timeout; rps's own verdict lines are
-reported, and any collision, boundary or actuator line of it is a broken rule.
+Then the folder's files, copied alone into a scratch folder, run headless
+(``MPLBACKEND=Agg``), not in real time and with a timeout, as the generation the main file
+is written for (:mod:`robotarium_shim.rps.detect`, or ``generation=``): a classic
+submission under the installed PyPI rps (or hetcov's shim when rps is absent, said in a
+note), a 2.x one under hetcov's shim as rps 2.x (2.x is not on PyPI).  rps's own verdict
+lines are reported, and the verdict is that generation's own:
+
+* classic (``call_at_scripts_end``): every "Simulation had ..." line is an error, the
+  actuator-limit iterations included; only "No errors in your simulation!" passes;
+* 2.x (``debug``): "Errors detected, your script will NOT run on the Robotarium!" fails,
+  with its too-close and outside-boundaries lines; "No hard errors detected, your script
+  will run on the Robotarium!" passes, and its actuator WARNING is a note.
 """
 
 from __future__ import annotations
@@ -47,7 +55,9 @@ PYTHON_VERSION = (3, 9)  # the oldest Python the check assumes the server runs
 _VERDICT = re.compile(
     r"approximately .* real seconds|Simulation had|No errors|No hard errors|WARNING:|Errors detected"
 )
-_BROKEN = re.compile(r"Simulation had|Errors detected")
+_CLASSIC_REPORT = "will take approximately"  # call_at_scripts_end()'s first line
+_GEN2_REPORT = "took approximately"  # debug()'s first line
+GENERATION_CHOICES = ("auto", "classic", "2.x", "both")
 
 # Runs the main file in the scratch folder under the PyPI rps.  Every Robotarium object
 # is made not to pace its steps at wall-clock time, and the (Agg) figure is never
@@ -82,7 +92,7 @@ runpy.run_path({main!r}, run_name="__main__")
 
 _SHIM_RUNNER = """
 from robotarium_shim.rps.script_runner import run_script
-run_script({main!r}, no_real_time=True)
+run_script({main!r}, no_real_time=True, generation={generation!r})
 """
 
 
@@ -147,8 +157,11 @@ def _module_constants(tree: ast.Module) -> dict[str, object]:
     return constants
 
 
-def robot_count_problems(name: str, tree: ast.Module) -> tuple[list[str], list[str]]:
-    """Errors and notes about the robot count of every ``Robotarium(...)`` in ``tree``."""
+def robot_count_problems(
+    name: str, tree: ast.Module, run: bool = True
+) -> tuple[list[str], list[str]]:
+    """Errors and notes about the robot count of every ``Robotarium(...)`` in ``tree``
+    (``run``: whether a run of the submission follows, which the notes say)."""
     errors: list[str] = []
     notes: list[str] = []
     constants = _module_constants(tree)
@@ -171,7 +184,7 @@ def robot_count_problems(name: str, tree: ast.Module) -> tuple[list[str], list[s
         else:
             notes.append(
                 f"{where}: the robot count ({ast.unparse(arg)}) cannot be determined statically; "
-                "the run below checks it"
+                + ("the run below checks it" if run else "only a run checks it (not run: --no-run)")
             )
             continue
         if not isinstance(value, int) or isinstance(value, bool):
@@ -192,7 +205,7 @@ def ends_the_experiment(tree: ast.AST) -> bool:
     return False
 
 
-def static_problems(folder: Path, main: str) -> tuple[list[str], list[str]]:
+def static_problems(folder: Path, main: str, run: bool = True) -> tuple[list[str], list[str]]:
     """Errors and notes of the static rules (see the module docstring) for ``folder``."""
     errors: list[str] = []
     notes: list[str] = []
@@ -236,7 +249,7 @@ def static_problems(folder: Path, main: str) -> tuple[list[str], list[str]]:
                 f"{main}: never calls call_at_scripts_end() (classic rps) or debug() (rps 2.x); "
                 "the Robotarium needs it to end the experiment"
             )
-        count_errors, count_notes = robot_count_problems(path.name, tree)
+        count_errors, count_notes = robot_count_problems(path.name, tree, run)
         errors += count_errors
         notes += count_notes
     return errors, notes
@@ -247,6 +260,40 @@ def _last_line(text: str) -> str:
     return lines[-1] if lines else "(no output)"
 
 
+def main_generation(folder: Path, main: str) -> str | None:
+    """The generation ``main`` of ``folder`` is written for (None: it uses names of both)."""
+    from robotarium_shim.rps.detect import detect_generation
+
+    try:
+        return detect_generation((folder / main).read_text(encoding="utf-8")).generation
+    except (OSError, SyntaxError, UnicodeDecodeError):
+        return "classic"
+
+
+def verdict_errors(main: str, verdict: list[str]) -> tuple[list[str], list[str]]:
+    """Broken rules and notes from rps's verdict lines, each report by its generation's rules.
+
+    A classic report (``call_at_scripts_end``) fails on each "Simulation had" line, actuator
+    limits included; a 2.x report (``debug``) fails on "Errors detected" (its "Simulation
+    had" lines are the errors) and keeps its actuator WARNING as a note.
+    """
+    errors: list[str] = []
+    notes: list[str] = []
+    generation = None
+    for line in verdict:
+        if _CLASSIC_REPORT in line:
+            generation = "classic"
+        elif _GEN2_REPORT in line:
+            generation = "2.x"
+        elif generation == "classic" and line.startswith("Simulation had"):
+            errors.append(f"{main}: classic rps reports: {line}")
+        elif generation == "2.x" and line.startswith("Simulation had"):
+            errors.append(f"{main}: rps 2.x reports: {line}")
+        elif generation == "2.x" and line.startswith("WARNING:"):
+            notes.append(f"{main}: rps 2.x warns (not an error there): {line}")
+    return errors, notes
+
+
 def run_submission(
     folder: Path,
     main: str,
@@ -254,26 +301,62 @@ def run_submission(
     timeout: float = DEFAULT_TIMEOUT,
     simulator: str = "auto",
     env: Mapping[str, str] | None = None,
+    generation: str = "auto",
 ) -> CheckReport:
     """Run ``main`` of the folder's files, copied alone into a scratch folder.
 
-    ``simulator`` is ``"rps"`` (the installed PyPI rps), ``"shim"`` (hetcov's) or
-    ``"auto"`` (rps when installed).  ``env`` adds environment variables to the run.
+    ``simulator`` is ``"rps"`` (the installed PyPI rps, which is classic), ``"shim"``
+    (hetcov's) or ``"auto"`` (classic submissions under the PyPI rps when installed, 2.x ones
+    under the shim).  ``generation`` is the rps generation to run it as: ``"auto"`` (from
+    the names the main file uses), ``"classic"``, ``"2.x"``, or ``"both"`` (one run each).
+    ``env`` adds environment variables to the run.
     """
+    if generation not in GENERATION_CHOICES:
+        raise ValueError(f"generation must be one of {GENERATION_CHOICES}, got {generation!r}")
+    if simulator not in ("auto", "rps", "shim"):
+        raise ValueError(f"simulator must be 'auto', 'rps' or 'shim', got {simulator!r}")
     report = CheckReport()
+    if generation == "auto":
+        found = main_generation(folder, main)
+        if found is None:
+            report.errors.append(
+                f"{main}: uses names of both rps generations (classic and 2.x); neither rps "
+                "would run it (choose one with --generation to run it anyway)"
+            )
+            return report
+        generation = found
+    for gen in ("classic", "2.x") if generation == "both" else (generation,):
+        ran = _run_as(folder, main, gen, timeout, simulator, env)
+        report.errors += ran.errors
+        report.notes += ran.notes
+        report.verdict += ran.verdict
+    return report
+
+
+def _run_as(
+    folder: Path,
+    main: str,
+    generation: str,
+    timeout: float,
+    simulator: str,
+    env: Mapping[str, str] | None,
+) -> CheckReport:
+    report = CheckReport()
+    if simulator == "rps" and generation == "2.x":
+        raise ValueError("the PyPI rps is classic rps; a 2.x run needs --simulator shim (or auto)")
     if simulator == "auto":
-        simulator = "rps" if rps_installed() else "shim"
-        if simulator == "shim":
+        simulator = "rps" if generation == "classic" and rps_installed() else "shim"
+        if simulator == "shim" and generation == "classic":
             report.notes.append("rps is not installed: the run used hetcov's shim instead")
+        elif simulator == "shim":
+            report.notes.append("rps 2.x is not on PyPI: the run used hetcov's shim as rps 2.x")
     run_env = dict(os.environ, MPLBACKEND="Agg", **(env or {}))
     run_env.pop("PYTHONPATH", None)
     if simulator == "rps":
         code = _PYPI_RUNNER.format(main=main)
-    elif simulator == "shim":
-        code = _SHIM_RUNNER.format(main=main)
-        run_env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
     else:
-        raise ValueError(f"simulator must be 'auto', 'rps' or 'shim', got {simulator!r}")
+        code = _SHIM_RUNNER.format(main=main, generation=generation)
+        run_env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
     with tempfile.TemporaryDirectory(prefix="hetcov-check-") as scratch:
         for path in folder.iterdir():
             if path.is_file():
@@ -303,7 +386,9 @@ def run_submission(
         report.errors.append(
             f"{main}: the run failed (exit status {run.returncode}): {_last_line(run.stderr)}"
         )
-    report.errors += [f"{main}: rps reports: {v}" for v in report.verdict if _BROKEN.search(v)]
+    errors, notes = verdict_errors(main, report.verdict)
+    report.errors += errors
+    report.notes += notes
     if run.returncode == 0 and not any("approximately" in v for v in report.verdict):
         report.errors.append(
             f"{main}: the run printed no rps verdict (call_at_scripts_end() or debug() was "
@@ -320,6 +405,7 @@ def check_submission(
     timeout: float = DEFAULT_TIMEOUT,
     simulator: str = "auto",
     env: Mapping[str, str] | None = None,
+    generation: str = "auto",
 ) -> CheckReport:
     """Check ``folder`` against the Robotarium's rules (see the module docstring).
 
@@ -329,10 +415,12 @@ def check_submission(
     path = Path(folder)
     if not path.is_dir():
         raise NotADirectoryError(f"{folder}: not a folder")
-    errors, notes = static_problems(path, main)
+    errors, notes = static_problems(path, main, run)
     report = CheckReport(errors, notes)
     if run and (path / main).is_file():
-        ran = run_submission(path, main, timeout=timeout, simulator=simulator, env=env)
+        ran = run_submission(
+            path, main, timeout=timeout, simulator=simulator, env=env, generation=generation
+        )
         report.errors += ran.errors
         report.notes += ran.notes
         report.verdict = ran.verdict
