@@ -111,6 +111,25 @@ r.call_at_scripts_end()
 """
 
 
+def test_a_failing_script_shows_its_own_traceback(tmp_path):
+    """As ``python script.py`` shows it: from the script's frame on, no hetcov or runpy
+    frame, exit status 1."""
+    script = tmp_path / "fails.py"
+    script.write_text("def inner():\n    raise KeyError('nope')\n\ninner()\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run", str(script)],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"},
+    )  # fmt: skip
+    python = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, timeout=60
+    )
+    assert done.returncode == 1 == python.returncode
+    traceback_lines = done.stderr[done.stderr.index("Traceback") :]
+    assert traceback_lines == python.stderr
+    assert "runpy" not in done.stderr and "robotarium_shim" not in done.stderr
+
+
 def test_runner_sets_up_and_restores_the_process(tmp_path):
     script = tmp_path / "probe.py"
     script.write_text(PROBE)

@@ -54,12 +54,20 @@ def test_the_paper_export_passes(paper_export, capsys):
 
 
 @pytest.mark.slow  # real-time or heavy: moved to the slow tier to keep the fast one short
-def test_the_paper_export_ends_the_2x_way_under_the_shim(paper_export):
+def test_the_paper_export_gets_the_real_verdicts_under_the_shim(paper_export):
+    """Under the shim as each generation, the verdicts the real packages give the same
+    folder: the PyPI classic rps and rps 2.x (run by hand: both say no errors and no
+    warnings; the 2.x start-up drive from the chargers included)."""
     env = {"HETCOV_SHOW_FIGURE": "0", "HETCOV_REAL_TIME": "0"}
-    report = check_submission(paper_export[0], simulator="shim", env=env)
+    report = check_submission(paper_export[0], simulator="shim", env=env, generation="both")
     assert report.ok, report.errors
-    assert report.verdict[0].startswith("Your simulation took approximately")  # debug()'s report
-    assert "No hard errors detected" in report.verdict[1] or "No errors" in report.verdict[1]
+    assert report.verdict[1] == (
+        "No errors in your simulation! Acceptance of your experiment is likely!"
+    )  # call_at_scripts_end()'s report
+    assert report.verdict[2].startswith("Your simulation took approximately")  # debug()'s
+    assert report.verdict[3] == (
+        "No errors or warnings in your simulation!  Your script will run on the Robotarium!"
+    )
 
 
 def test_a_clean_script_passes_with_its_figure_and_helper_module(tmp_path):
@@ -159,3 +167,85 @@ def test_a_robotarium_library_missing_here_is_a_note_not_a_broken_rule(tmp_path)
     report = run_submission(tmp_path, "main.py", simulator="shim", timeout=60)
     assert report.errors == []
     assert any("cvxopt (a Robotarium library) is not installed here" in n for n in report.notes)
+
+
+def turning(end: str, robotarium_args: str = "show_figure=False") -> str:
+    """Two robots driving at 0.2 m/s while turning at 3 rad/s: each wheel beyond 12.5 rad/s."""
+    return textwrap.dedent(
+        f"""
+        import numpy as np
+        import rps.robotarium as robotarium
+
+        poses = np.array([[-0.5, 0.5], [0.0, 0.0], [0.0, np.pi]])
+        r = robotarium.Robotarium(number_of_robots=2, initial_conditions=poses, {robotarium_args})
+        for _ in range(10):
+            r.get_poses()
+            r.set_velocities(np.arange(2), np.array([[0.2, 0.2], [3.0, 3.0]]))
+            r.step()
+        {end}
+        """
+    )
+
+
+def test_each_generation_judges_its_own_report():
+    classic = [
+        "##### DEBUG OUTPUT #####",
+        "Your simulation will take approximately 1 real seconds when deployed on the Robotarium.",
+        "Simulation had 10 iteration(s) where the actuator limits were exceeded.",
+    ]
+    errors, notes = submission_check.verdict_errors("main.py", classic)
+    assert errors == [
+        "main.py: classic rps reports: Simulation had 10 iteration(s) where the actuator "
+        "limits were exceeded."
+    ]
+    assert notes == []
+    warning = (
+        "WARNING: 10 out of 10 (~100%) timesteps had velocity command(s) exceed actuator limits."
+    )
+    gen2 = [
+        "Your simulation took approximately 0.33 real seconds to execute.",
+        "No hard errors detected, your script will run on the Robotarium!",
+        warning,
+    ]
+    errors, notes = submission_check.verdict_errors("main.py", gen2)
+    assert errors == [] and notes == [f"main.py: rps 2.x warns (not an error there): {warning}"]
+    failed = [
+        gen2[0],
+        "Errors detected, your script will NOT run on the Robotarium!",
+        "Simulation had 3 time steps where robots were too close (potential collision).",
+    ]
+    errors, _ = submission_check.verdict_errors("main.py", failed)
+    assert errors == [f"main.py: rps 2.x reports: {failed[2]}"]
+
+
+def test_actuator_limits_fail_classic_and_only_warn_under_2x(tmp_path, capsys):
+    """The same commands: the PyPI classic rps counts the iterations among its errors
+    (exit 1); rps 2.x (the shim as 2.x) warns and says the script will run (exit 0)."""
+    sub = folder(tmp_path / "classic", {"main.py": turning("r.call_at_scripts_end()")})
+    assert cli(["robotarium", "check", str(sub)]) == 1
+    out = capsys.readouterr().out
+    assert (
+        "error: main.py: classic rps reports: Simulation had 10 iteration(s) where the "
+        "actuator limits were exceeded." in out
+    )
+    sub = folder(
+        tmp_path / "gen2",
+        {"main.py": turning("r.debug()", "skip_initialization=True, sim_in_real_time=False")},
+    )
+    assert cli(["robotarium", "check", str(sub)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert not any(line.startswith("error:") for line in lines)
+    assert "note: rps 2.x is not on PyPI: the run used hetcov's shim as rps 2.x" in lines
+    assert any(
+        line.startswith("note: main.py: rps 2.x warns (not an error there): WARNING: 10 out of 10")
+        for line in lines
+    )
+    assert "rps: No hard errors detected, your script will run on the Robotarium!" in lines
+
+
+def test_no_run_promises_no_run(tmp_path, capsys):
+    sub = folder(tmp_path, {"main.py": script(robots="int('2')")})
+    assert cli(["robotarium", "check", "--no-run", str(sub)]) == 0
+    out = capsys.readouterr().out
+    assert "cannot be determined statically; only a run checks it (not run: --no-run)" in out
+    assert "the run below" not in out
