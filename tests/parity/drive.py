@@ -56,9 +56,7 @@ def _quiet_canvas() -> None:
 
 
 def _error_counts(robotarium: Any) -> dict[str, int]:
-    errors = getattr(robotarium, "errors", None)
-    if isinstance(errors, dict) and not hasattr(robotarium, "_poses"):  # the shim
-        return {k: int(errors.get(k, 0)) for k in ("collision", "boundary", "actuator")}
+    """The counts of rps's own error dict ``_errors`` (the shim keeps the same dict)."""
     raw = dict(getattr(robotarium, "_errors", {}))
     if (
         "robots_too_close" in raw
@@ -80,19 +78,36 @@ def _poses(robotarium: Any) -> list[list[float]]:
     return [[float(v) for v in row] for row in poses]
 
 
-def instrument(cls: Any, record: dict[str, Any], max_steps: int, is_2x: Any) -> None:
-    """Patch the ``Robotarium`` class ``cls`` for the parity conditions; results go to ``record``."""
+def instrument(
+    cls: Any,
+    record: dict[str, Any],
+    max_steps: int,
+    is_2x: Any,
+    startup: bool = False,
+    end_classes: tuple[Any, ...] = (),
+) -> None:
+    """Patch the ``Robotarium`` class ``cls`` for the parity conditions; results go to ``record``.
+
+    ``record["objects"]`` gets one entry per ``Robotarium`` built: ``startup_steps`` (the
+    ``step()`` calls its constructor made: the 2.x start-up drive), ``steps`` (those after),
+    and, at its end-of-run call or when the script ends, ``errors`` and ``final_poses``.
+    With ``startup`` a 2.x ``Robotarium`` keeps its start-up drive (else it is skipped).
+    """
     original_init, original_step = cls.__init__, cls.step
+    record.setdefault("objects", [])
 
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
-        if is_2x(self, kwargs):
+        if is_2x(self, kwargs) and not startup:
             kwargs["skip_initialization"] = True
         if len(args) >= 3:
             args = (*args[:2], False, *args[3:])
         else:
             kwargs["sim_in_real_time"] = False
+        record["steps"] = 0
         original_init(self, *args, **kwargs)
         record["robotarium"] = self
+        record["objects"].append({"startup_steps": record["steps"], "steps": 0, "ended": False})
+        record.setdefault("instances", []).append(self)
         record["steps"] = 0
 
     def step(self: Any) -> None:
@@ -102,6 +117,9 @@ def instrument(cls: Any, record: dict[str, Any], max_steps: int, is_2x: Any) -> 
             record["trace"].append(_poses(self))
         original_step(self)
         record["steps"] = record.get("steps", 0) + 1
+        instances = record.get("instances", [])
+        if self in instances:
+            record["objects"][instances.index(self)]["steps"] += 1
 
     def at_end(original: Any) -> Any:
         def end(self: Any) -> Any:
@@ -109,14 +127,19 @@ def instrument(cls: Any, record: dict[str, Any], max_steps: int, is_2x: Any) -> 
             record["finished"] = True
             record["errors"] = _error_counts(self)
             record["final_poses"] = _poses(self)
+            instances = record.get("instances", [])
+            if self in instances:
+                entry = record["objects"][instances.index(self)]
+                entry.update(ended=True, errors=record["errors"], final_poses=record["final_poses"])
             return out
 
         return end
 
     cls.__init__, cls.step = __init__, step
-    for name in ("debug", "call_at_scripts_end"):
-        if hasattr(cls, name):
-            setattr(cls, name, at_end(getattr(cls, name)))
+    for owner in end_classes or (cls,):
+        for name in ("debug", "call_at_scripts_end"):
+            if name in vars(owner):
+                setattr(owner, name, at_end(getattr(owner, name)))
 
 
 def _run(script: Path, record: dict[str, Any], runner: Any) -> None:
@@ -124,6 +147,8 @@ def _run(script: Path, record: dict[str, Any], runner: Any) -> None:
 
     np.random.seed(0)  # noqa: NPY002 - rps's global stream
     random.seed(0)
+    stdout = sys.stdout
+    sys.stdout = _CountingOutput(stdout, record)
     try:
         runner(script)
     except StepLimit as exc:
@@ -133,9 +158,13 @@ def _run(script: Path, record: dict[str, Any], runner: Any) -> None:
     except BaseException as exc:  # noqa: BLE001 - a failing script is a result
         record["error"] = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         record["traceback"] = traceback.format_exc(limit=-4)
+    finally:
+        sys.stdout = stdout
 
 
-def run_real(script: Path, max_steps: int, trace: list | None = None) -> dict[str, Any]:
+def run_real(
+    script: Path, max_steps: int, trace: list | None = None, startup: bool = False
+) -> dict[str, Any]:
     """Run ``script`` against the installed real rps."""
     import rps.robotarium as real
 
@@ -143,7 +172,7 @@ def run_real(script: Path, max_steps: int, trace: list | None = None) -> dict[st
     if trace is not None:
         record["trace"] = trace
     gen2 = hasattr(real.Robotarium, "debug")
-    instrument(real.Robotarium, record, max_steps, lambda self, kw: gen2)
+    instrument(real.Robotarium, record, max_steps, lambda self, kw: gen2, startup)
 
     def runner(path: Path) -> None:
         sys.argv = [str(path)]
@@ -156,16 +185,46 @@ def run_real(script: Path, max_steps: int, trace: list | None = None) -> dict[st
 
 
 def _finish(record: dict[str, Any]) -> dict[str, Any]:
-    """Errors and poses of a script that never made the end-of-run call (if it built one)."""
+    """Errors and poses of a script that never made the end-of-run call (if it built one),
+    and of each object that never made it."""
     robotarium = record.get("robotarium")
     if robotarium is not None and "errors" not in record:
         record["errors"] = _error_counts(robotarium)
         record["final_poses"] = _poses(robotarium)
+    for entry, instance in zip(record.get("objects", []), record.pop("instances", []), strict=True):
+        if "errors" not in entry:
+            entry.update(errors=_error_counts(instance), final_poses=_poses(instance))
     return record
 
 
+REPORT_HEADS = ("##### DEBUG OUTPUT #####", "Your simulation took approximately")
+
+
+class _CountingOutput:
+    """stdout that counts the end-of-run reports printed through it."""
+
+    def __init__(self, out: Any, record: dict[str, Any]) -> None:
+        self.out, self.record = out, record
+        record["reports"] = 0
+
+    def write(self, text: str) -> int:
+        self.record["reports"] += sum(text.count(head) for head in REPORT_HEADS)
+        return self.out.write(text)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.out, name)
+
+
 def run_shim(
-    script: Path, max_steps: int, improved: bool, trace: list | None = None
+    script: Path,
+    max_steps: int,
+    improved: bool,
+    trace: list | None = None,
+    startup: bool = False,
+    generation: str = "auto",
 ) -> dict[str, Any]:
     """Run ``script`` through ``hetcov robotarium run``'s machinery (headless, not paced)."""
     from robotarium_shim.rps import robotarium as shim
@@ -176,16 +235,18 @@ def run_shim(
         record["trace"] = trace
 
     def is_2x(self: Any, kwargs: dict[str, Any]) -> bool:
-        from robotarium_shim.rps import defaults
-        from robotarium_shim.rps.generations import GEN2_KEYWORDS
+        from robotarium_shim.rps.robotarium import _Gen2Robotarium
 
-        return defaults.current().generation == "2.x" or any(k in GEN2_KEYWORDS for k in kwargs)
+        return isinstance(self, _Gen2Robotarium)
 
-    instrument(shim.Robotarium, record, max_steps, is_2x)
+    ends = (shim._ClassicNames, shim._Gen2Names)  # the end-of-run calls of each generation
+    instrument(shim.Robotarium, record, max_steps, is_2x, startup, ends)
     _run(
         script,
         record,
-        lambda path: run_script(path, no_figure=False, no_real_time=True, improved=improved),
+        lambda path: run_script(
+            path, no_figure=False, no_real_time=True, improved=improved, generation=generation
+        ),
     )
     return _finish(record)
 
@@ -197,14 +258,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-steps", type=int, default=60000)
     parser.add_argument("--improved", action="store_true")
     parser.add_argument("--trace", type=Path, help="save the poses before every step (.npy)")
+    parser.add_argument(
+        "--startup", action="store_true", help="keep the 2.x start-up drive (seeded as above)"
+    )
+    parser.add_argument("--generation", default="auto", help="shim: hetcov's --generation")
     args = parser.parse_args(argv)
     _quiet_canvas()
     script = args.script.resolve()
     trace = [] if args.trace else None
     if args.target == "real":
-        record = run_real(script, args.max_steps, trace)
+        record = run_real(script, args.max_steps, trace, args.startup)
     else:
-        record = run_shim(script, args.max_steps, args.improved, trace)
+        record = run_shim(
+            script, args.max_steps, args.improved, trace, args.startup, args.generation
+        )
     record.pop("robotarium", None)
     if args.trace:
         import numpy as np

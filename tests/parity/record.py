@@ -79,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
         "--target", choices=("real", "shim"), default="real", help="shim: record hetcov's shim"
     )
     parser.add_argument("--improved", action="store_true", help="with --target shim")
+    parser.add_argument(
+        "--startup", action="store_true", help="keep the 2.x start-up drive (drive.py --startup)"
+    )
     args = parser.parse_args(argv)
     old: dict[str, Any] = {}
     if args.only and args.out.exists():
@@ -88,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         rel = script.relative_to(args.examples).as_posix()
         if args.only and rel not in args.only:
             continue
-        extra = ["--improved"] if args.improved else []
+        extra = (["--improved"] if args.improved else []) + (["--startup"] if args.startup else [])
         record = drive(args.python, script, args.target, extra, args.timeout)
         print(rel, {k: record.get(k) for k in ("steps", "errors", "finished", "error")}, flush=True)
         results[rel] = record
@@ -96,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
         "generation": args.generation,
         "commit": args.commit,
         "versions": versions(args.python),
-        "conditions": "tests/parity/drive.py: seed 0, 2.x skip_initialization=True, not paced",
+        "conditions": "tests/parity/drive.py: seed 0, "
+        + ("2.x start-up drive kept" if args.startup else "2.x skip_initialization=True")
+        + ", not paced",
         "examples": dict(sorted(results.items())),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

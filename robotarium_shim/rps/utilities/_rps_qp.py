@@ -30,11 +30,13 @@ from collections.abc import Callable
 
 import numpy as np
 
+from robotarium_shim.rps.utilities import _coneqp
 from robotarium_shim.rps.utilities._certificates import _finite, _obstacle_points, _same_robots
 from robotarium_shim.rps.utilities._checks import FloatArray, as_matrix
 
 #: cvxopt settings both rps generations use (set there globally at import).
 RPS_CVXOPT_OPTIONS = {"show_progress": False, "reltol": 1e-2, "feastol": 1e-2, "maxiters": 50}
+CONEQP_OPTIONS = {"reltol": 1e-2, "feastol": 1e-2, "maxiters": 50}
 
 _C8 = np.cos(np.pi / 8)
 _S2 = 1 / np.sqrt(2)
@@ -56,8 +58,25 @@ def solve_qp(n: int, vhat: FloatArray, a: FloatArray, b: FloatArray) -> FloatArr
     """rps 2.x's ``_solve_qp``: ``min |v - vhat|^2 s.t. A v <= b`` for ``n`` robots.
 
     ``vhat`` is ``2xn`` (or any shape with ``2n`` entries, read column-major as rps does).
-    Returns the ``2xn`` solution, or None when cvxopt fails or does not report "optimal".
+    Returns the ``2xn`` solution, or None when cvxopt would fail or not report "optimal".
+    The iterate is cvxopt's, computed by :mod:`._coneqp` (cvxopt's algorithm in numpy,
+    the same iterate to rounding, about ten times less overhead on these small problems).
     """
+    vhat = np.asarray(vhat, dtype=np.float64)
+    q = -2.0 * vhat.reshape(-1, order="F")
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(np.isfinite(q))):
+        return None  # cvxopt's iterates would not be finite: rps 2.x gets no solution
+    x, status = _coneqp.solve(2.0, q, a, b, **CONEQP_OPTIONS)
+    if status != "optimal":
+        return None
+    return np.reshape(x, (2, n), order="F")
+
+
+def solve_qp_cvxopt(n: int, vhat: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray | None:
+    """:func:`solve_qp` by cvxopt itself, as rps 2.x calls it (the reference; ``bench/startup.py
+    --solver cvxopt`` and the tests compare the two)."""
     vhat = np.asarray(vhat, dtype=np.float64)
     try:
         sol = cvxopt_qp(
