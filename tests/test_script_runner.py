@@ -86,10 +86,29 @@ def test_alias_table(name, target):
         ("r.call_at_scripts_end()\n", "classic"),
         ("# r.debug()\nr.call_at_scripts_end()", "classic"),
         ("", "classic"),
+        # what the script uses, not only .debug(
+        ("import rps.robotarium as rb\nr = rb.Robotarium(number_of_robots=2)\nv = r.MAX_LINEAR_VELOCITY\n", "2.x"),
+        ("from rps.utilities.misc import create_at_position\n", "2.x"),
+        ("import rps.utilities.graph as graph\nL = graph.cycle_GL(4)\n", "classic"),
+        ("from rps.utilities.misc import *\nx = at_pose\n", "classic"),
+        ("from rps.robotarium import Robotarium\nr = Robotarium(number_of_robots=2)\ngetattr(r, 'debug')()\n", "2.x"),
+        ("import rps.robotarium as rb\nr = rb.Robotarium(number_of_robots=2, skip_initialization=True)\n", "2.x"),
+        ("import rps.robotarium as rb\nr = rb.Robotarium(2, False)\n", "classic"),
+        ("import rps.utilities.sensors\n", "2.x"),
+        # written for either: guarded uses are no evidence
+        ("import rps.robotarium as rb\nr = rb.Robotarium(number_of_robots=2)\n"
+         "if hasattr(r, 'debug'):\n    r.debug()\nelse:\n    r.call_at_scripts_end()\n", "classic"),
+        ("import rps.robotarium as rb\nr = rb.Robotarium(number_of_robots=2)\n"
+         "try:\n    r.debug()\nexcept AttributeError:\n    r.call_at_scripts_end()\n", "classic"),
+        ("import logging\nlogging.debug('a message')\nr.call_at_scripts_end()\n", "classic"),
+        # names of both: ambiguous
+        ("r.debug()\nr.call_at_scripts_end()\n", None),
     ],
-)
+)  # fmt: skip
 def test_generation_is_detected_from_the_source(source, generation):
-    assert detect_generation(source).generation == generation
+    found = detect_generation(source)
+    assert found.generation == generation, found
+    assert found.reason
 
 
 # ------------------------------------------------------------------ the runner
@@ -321,3 +340,33 @@ def test_gen2_formation_script_in_a_subprocess(tmp_path):
     assert "No errors or warnings in your simulation!" in done.stdout
     result = np.load(target)
     np.testing.assert_allclose(result["poses"][:2], result["final"][:2], atol=0.05)
+
+
+# the other own scripts run against their recorded results in tests/test_rps_own_parity.py
+OWN_CLASSIC = [
+    ROOT / "tests" / "parity" / "own" / "classic" / f"{name}.py"
+    for name in ("several_objects", "live_poses")
+]
+
+
+@pytest.mark.parametrize("script", OWN_CLASSIC, ids=[p.name for p in OWN_CLASSIC])
+def test_own_classic_scripts_print_what_the_pypi_rps_prints(script, tmp_path):
+    """Live oracle, the installed PyPI classic rps: the same output line for line -- the
+    shared error dict of several objects, ``r._errors`` read by the script, the live pose
+    array and the in-place clipping, one report per end-of-run call."""
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    env.pop("PYTHONPATH", None)
+    real = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, env=env,
+        timeout=120,
+    )  # fmt: skip
+    assert real.returncode == 0, real.stderr
+    ours = subprocess.run(
+        [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run", "--no-real-time",
+         str(script)],
+        capture_output=True, text=True, cwd=tmp_path, env={**env, "PYTHONPATH": str(ROOT)},
+        timeout=120,
+    )  # fmt: skip
+    assert ours.returncode == 0, ours.stderr
+    assert ours.stdout == real.stdout
+    assert "as rps classic" in ours.stderr
