@@ -393,9 +393,10 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
         help="check a submission folder against the Robotarium's upload rules, then run it",
         description="Check DIR against the Robotarium's rules (files only, accepted types, "
         "imports the Robotarium has, the experiment ended, 1..50 robots), then run its files, "
-        "copied alone into a scratch folder, under the installed rps (hetcov's shim when rps "
-        "is absent), headless and not in real time; one line per broken rule, exit status 1 "
-        "if any.",
+        "copied alone into a scratch folder, headless and not in real time, as the rps "
+        "generation the main file is written for (classic: the installed PyPI rps, or "
+        "hetcov's shim when it is absent; 2.x: the shim as rps 2.x), judged by that "
+        "generation's own verdict; one line per broken rule, exit status 1 if any.",
     )
     check.add_argument("folder", type=Path, metavar="DIR", help="the submission folder")
     _add_check_options(check, main=True)
