@@ -9,9 +9,9 @@ Each start ``k`` seeds ``np.random`` and ``random`` with ``k`` and builds a 2.x
 ``tests/parity/data/startup.json``: rps's own draws give the charger slots, the initial
 conditions and the deadlock waypoints, and the drive runs to them.  Per team size it
 prints how many starts end with rps's step count, the largest gap to rps's final poses
-(m / rad), and the drive's cost per step, in milliseconds and as a multiple of
-``anchor_s``, a fixed numpy workload timed in the same run (the machine is shared: only
-the ratio compares across runs).  ``--solver cvxopt`` solves rps's QP with cvxopt itself,
+(m / rad), and the drive's cost per step, wall and CPU milliseconds and each as a
+multiple of ``anchor_s`` / ``anchor_cpu_s``, a fixed numpy workload timed in the same run
+(the machine is shared: only the ratios compare across runs, CPU time the more stable).  ``--solver cvxopt`` solves rps's QP with cvxopt itself,
 as rps does, instead of hetcov's numpy transcription of cvxopt's algorithm
 (``robotarium_shim/rps/utilities/_coneqp.py``).  One JSON object on stdout.
 """
@@ -36,15 +36,15 @@ from robotarium_shim.rps.utilities import _rps_qp  # noqa: E402
 DATA = ROOT / "tests" / "parity" / "data" / "startup.json"
 
 
-def anchor() -> float:
-    """Seconds for a fixed workload (solving 2000 small dense systems, five times)."""
+def anchor() -> tuple[float, float]:
+    """Wall and CPU seconds of a fixed workload (2000 small dense systems, five times)."""
     rng = np.random.default_rng(0)
     a = rng.standard_normal((2000, 12, 12)) + 12 * np.eye(12)
     b = rng.standard_normal((2000, 12))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(5):
         np.linalg.solve(a, b[..., None])
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,30 +61,41 @@ def main(argv: list[str] | None = None) -> int:
     anchors = [anchor()]
     out: dict = {"solver": args.solver, "limit": args.limit}
     for n in args.robots:
-        recorded = real[str(n)][: args.starts]
-        same, gap, steps, seconds = 0, 0.0, 0, 0.0
+        recorded = real.get(str(n), [])[: args.starts]
+        recorded += [None] * (args.starts - len(recorded))  # not recorded: timed only
+        same, compared, gap, steps, seconds, cpu = 0, 0, 0.0, 0, 0.0, 0.0
         for seed, theirs in enumerate(recorded):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ours = recorder.one_start(cls, n, seed, args.limit, "shim")
             seconds += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            steps += ours["steps"] or args.limit
+            if theirs is None:
+                continue
+            compared += 1
             same += ours["steps"] == theirs["steps"]
             if ours["poses"] is not None and theirs["poses"] is not None:
                 gap = max(gap, float(np.max(np.abs(np.subtract(ours["poses"], theirs["poses"])))))
-            steps += ours["steps"] or args.limit
             print(
                 f"# N={n} seed={seed} steps={ours['steps']} rps={theirs['steps']}", file=sys.stderr
             )
         anchors.append(anchor())
         ms = 1000 * seconds / steps
         out[str(n)] = {
+            "cpu_ms_per_step": round(1000 * cpu / steps, 3),
             "starts": len(recorded),
+            "compared_with_rps": compared,
             "same_steps": same,
             "max_pose_gap": gap,
             "steps": steps,
             "ms_per_step": round(ms, 3),
         }
-    out["anchor_s"] = round(float(np.median(anchors)), 4)
+    out["anchor_s"] = round(float(np.median([a[0] for a in anchors])), 4)
+    out["anchor_cpu_s"] = round(float(np.median([a[1] for a in anchors])), 4)
     for n in args.robots:
+        out[str(n)]["cpu_per_step_over_anchor"] = round(
+            out[str(n)]["cpu_ms_per_step"] / 1000 / out["anchor_cpu_s"], 4
+        )
         out[str(n)]["per_step_over_anchor"] = round(
             out[str(n)]["ms_per_step"] / 1000 / out["anchor_s"], 3
         )
