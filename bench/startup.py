@@ -6,7 +6,8 @@
 Each start ``k`` seeds ``np.random`` and ``random`` with ``k`` and builds a 2.x
 ``Robotarium(number_of_robots=N, show_figure=False, sim_in_real_time=False)`` through
 ``tests/parity/startup.py``, which also recorded the same starts on the real rps 2.x into
-``tests/parity/data/startup.json``: rps's own draws give the charger slots, the initial
+``tests/parity/data/startup.json`` (some seeds with their step count only, some not yet:
+those are timed, not compared): rps's own draws give the charger slots, the initial
 conditions and the deadlock waypoints, and the drive runs to them.  Per team size it
 prints how many starts end with rps's step count, the largest gap to rps's final poses
 (m / rad), and the drive's cost per step, wall and CPU milliseconds and each as a
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.robots:
         recorded = real.get(str(n), [])[: args.starts]
         recorded += [None] * (args.starts - len(recorded))  # not recorded: timed only
-        same, compared, gap, steps, seconds, cpu = 0, 0, 0.0, 0, 0.0, 0.0
+        same, compared, with_poses, gap, steps, seconds, cpu = 0, 0, 0, 0.0, 0, 0.0, 0.0
         for seed, theirs in enumerate(recorded):
             t0, c0 = time.perf_counter(), time.process_time()
             ours = recorder.one_start(cls, n, seed, args.limit, "shim")
@@ -75,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             compared += 1
             same += ours["steps"] == theirs["steps"]
             if ours["poses"] is not None and theirs["poses"] is not None:
+                with_poses += 1
                 gap = max(gap, float(np.max(np.abs(np.subtract(ours["poses"], theirs["poses"])))))
             print(
                 f"# N={n} seed={seed} steps={ours['steps']} rps={theirs['steps']}", file=sys.stderr
@@ -86,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
             "starts": len(recorded),
             "compared_with_rps": compared,
             "same_steps": same,
+            "poses_compared": with_poses,
             "max_pose_gap": gap,
             "steps": steps,
             "ms_per_step": round(ms, 3),

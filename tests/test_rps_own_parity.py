@@ -80,3 +80,30 @@ def test_the_own_scripts_are_all_recorded():
         data = json.loads((PARITY / "data" / f"own_{folder}.json").read_text())
         scripts = {p.name for p in (PARITY / "own" / folder).glob("*.py")}
         assert scripts == set(data["examples"]), folder
+
+
+def _recorded_starts(per_size: int = 3) -> list[tuple[int, int, dict]]:
+    data = json.loads((PARITY / "data" / "startup.json").read_text())["starts"]
+    out = []
+    for n, runs in sorted(data.items(), key=lambda kv: int(kv[0])):
+        kept = [(s, r) for s, r in enumerate(runs) if r is not None and r.get("poses") is not None]
+        out += [(int(n), seed, run) for seed, run in kept[:per_size]]
+    return out
+
+
+STARTS = _recorded_starts()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("n", "seed", "real"), STARTS, ids=[f"N{n}-seed{s}" for n, s, _ in STARTS])
+def test_the_start_up_drive_is_rps_2x_own(n, seed, real):
+    """A few of the recorded seeded start-ups (``bench/startup.py`` runs all of them): the
+    same step count and the same final poses as the real rps 2.x."""
+    sys.path.insert(0, str(PARITY))
+    try:
+        import startup as recorder
+    finally:
+        sys.path.remove(str(PARITY))
+    ours = recorder.one_start(recorder.robotarium_class("shim"), n, seed, 30000, "shim")
+    assert ours["steps"] == real["steps"]
+    np.testing.assert_allclose(ours["poses"], real["poses"], atol=1e-6, rtol=0)
