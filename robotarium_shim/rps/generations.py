@@ -1,7 +1,7 @@
 """The two generations of the Robotarium's ``rps`` simulator and how one is chosen.
 
 ``classic`` is the PyPI ``robotarium-python-simulator``; ``2.x`` is the rps in the
-public repository ``robotarium/robotarium_python_simulator`` (commit ``aeaacddf``).
+public repository ``robotarium/robotarium_python_simulator`` (commit ``b23069e``, v2.1.0).
 They share the arena and the GRITSbot's wheels but differ in what they check and
 how they treat commands (see ``ROBOTARIUM.md``); :class:`GenerationSpec` holds the
 numbers, :func:`resolve_generation` the choice.
