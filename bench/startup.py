@@ -1,6 +1,6 @@
 """Bench: the rps 2.x start-up drive against the real rps 2.x's recorded start-ups.
 
-    python bench/startup.py                        # the 300 recorded starts of 3, 6, 10 robots
+    python bench/startup.py                        # 300 starts each of 3, 6, 10 robots
     python bench/startup.py --robots 10 --starts 20 --solver cvxopt
 
 Each start ``k`` seeds ``np.random`` and ``random`` with ``k`` and builds a 2.x
