@@ -411,10 +411,20 @@ def _backend_option(text: str) -> tuple[str, object]:
     return key, parsed
 
 
-def _robotarium_run(args: argparse.Namespace) -> int:
+def _script_traceback(exc: BaseException, script: Path) -> None:
+    """Print ``exc`` as ``python script.py`` would: the traceback from the script's own
+    first frame on, without hetcov's and runpy's frames before it."""
     import traceback
 
-    from robotarium_shim.rps.script_runner import run_script
+    tb = exc.__traceback__
+    target = str(script.resolve())
+    while tb is not None and tb.tb_frame.f_code.co_filename != target:
+        tb = tb.tb_next
+    traceback.print_exception(type(exc), exc, tb)
+
+
+def _robotarium_run(args: argparse.Namespace) -> int:
+    from robotarium_shim.rps.script_runner import GenerationError, run_script
 
     try:
         run_script(
@@ -427,7 +437,7 @@ def _robotarium_run(args: argparse.Namespace) -> int:
             no_real_time=args.no_real_time,
             improved=args.improved,
         )
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, GenerationError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
         return 2
     except SystemExit as exc:
@@ -435,8 +445,8 @@ def _robotarium_run(args: argparse.Namespace) -> int:
             return int(exc.code or 0)
         print(exc.code, file=sys.stderr)
         return 1
-    except Exception:  # noqa: BLE001 - report the script's failure like python would
-        traceback.print_exc()
+    except Exception as exc:  # noqa: BLE001 - report the script's failure like python would
+        _script_traceback(exc, args.script)
         return 1
     return 0
 
@@ -471,7 +481,10 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
         "--generation",
         choices=("auto", "classic", "2.x"),
         default="auto",
-        help="rps generation to imitate; auto: 2.x if the script calls .debug(), else classic",
+        help="rps generation to imitate; auto (default): from the names the script uses "
+        "(2.x-only names such as debug() mean 2.x, classic-only ones such as "
+        "call_at_scripts_end() classic; names of both are refused); the decision is printed "
+        "on stderr",
     )
     run.add_argument("--no-figure", action="store_true", help="never open the Robotarium figure")
     run.add_argument(
@@ -491,9 +504,10 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
         help="check a submission folder against the Robotarium's upload rules, then run it",
         description="Check DIR against the Robotarium's rules (files only, accepted types, "
         "imports the Robotarium has, the experiment ended, 1..50 robots), then run its files, "
-        "copied alone into a scratch folder, under the installed rps (hetcov's shim when rps "
-        "is absent), headless and not in real time; one line per broken rule, exit status 1 "
-        "if any.",
+        "copied alone into a scratch folder, headless and not in real time, as the rps "
+        "generation the main file is written for (classic: the installed PyPI rps, or "
+        "hetcov's shim when it is absent; 2.x: the shim as rps 2.x), judged by that "
+        "generation's own verdict; one line per broken rule, exit status 1 if any.",
     )
     check.add_argument("folder", type=Path, metavar="DIR", help="the submission folder")
     _add_check_options(check, main=True)
@@ -611,8 +625,16 @@ def _add_check_options(parser: argparse.ArgumentParser, *, main: bool) -> None:
         "--simulator",
         choices=("auto", "rps", "shim"),
         default="auto",
-        help="what runs the submission: the installed PyPI rps, hetcov's shim, or auto "
-        "(rps when installed; default)",
+        help="what runs the submission: the installed PyPI rps (classic), hetcov's shim, or "
+        "auto (default: a classic submission under the PyPI rps when installed, a 2.x one "
+        "under the shim)",
+    )
+    parser.add_argument(
+        "--generation",
+        choices=("auto", "classic", "2.x", "both"),
+        default="auto",
+        help="rps generation to run the submission as, whose verdict decides: auto (default: "
+        "from the names the main file uses), classic, 2.x, or both (one run each)",
     )
 
 
@@ -633,6 +655,7 @@ def _check_report(folder: Path, args: argparse.Namespace, env: dict[str, str] | 
             timeout=args.timeout,
             simulator=args.simulator,
             env=env,
+            generation=args.generation,
         )
     except (NotADirectoryError, ValueError) as exc:
         print(f"hetcov: {exc}", file=sys.stderr)
