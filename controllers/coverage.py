@@ -72,6 +72,9 @@ class CoverageState:
         geometry: the exact cell boundary pieces (``method="exact"``; None for the grid).
         previous_centroids: ``(N,2)`` centroids of the same cells under the ``previous``
             density, when one was given (for dc/dt (38)); else None.
+        cell_costs: ``(N,)`` each cell's term of (17),
+            ``int_{S_i} |p_i - q|^2 / f_pc(r_i)^2 f(q) dq``: robot ``i``'s share of ``cost``
+            (which is their sum).
     """
 
     masses: Array
@@ -83,6 +86,7 @@ class CoverageState:
     method: str
     geometry: CellGeometry | None = None
     previous_centroids: Array | None = None
+    cell_costs: Array | None = None
 
 
 def coverage_state(
@@ -172,6 +176,7 @@ def coverage_state(
                 method=method,
                 geometry=ex.geometry,
                 previous_centroids=ex.previous_centroids,
+                cell_costs=ex.cell_costs,
             )
         )
     if not (np.isfinite(resolution) and resolution > 0):
@@ -181,15 +186,17 @@ def coverage_state(
         raise ValueError(f"boundary_spacing must be positive, got {boundary_spacing!r}")
 
     with np.errstate(all="ignore"):  # anything non-finite is reported by _finite
-        masses, moments, cost = grid_integrals(p, w, d, density, resolution)
+        masses, moments, cost, cells = grid_integrals(p, w, d, density, resolution)
         before = None
         if previous is not None:
-            m_prev, q_prev, _ = grid_integrals(p, w, d, previous, resolution)
+            m_prev, q_prev, _, _ = grid_integrals(p, w, d, previous, resolution)
             before = (q_prev + mass_floor * p) / (m_prev + mass_floor)[:, None]
         if not jacobian:
             centroids = (moments + mass_floor * p) / (masses + mass_floor)[:, None]
             return _finite(
-                CoverageState(masses, moments, centroids, cost, None, None, method, None, before)
+                CoverageState(
+                    masses, moments, centroids, cost, None, None, method, None, before, cells
+                )
             )
         dm_dp, dQ_dp, neighbors = sampled_boundary_derivatives(p, w, d, density, spacing)
         centroids, dc_dp = regularised_centroids(p, masses, moments, dm_dp, dQ_dp, mass_floor)
@@ -203,11 +210,20 @@ def coverage_state(
             neighbors=neighbors,
             method=method,
             previous_centroids=before,
+            cell_costs=cells,
         )
     )
 
 
-_CHECKED_FIELDS = ("masses", "first_moments", "centroids", "cost", "dc_dp", "previous_centroids")
+_CHECKED_FIELDS = (
+    "masses",
+    "first_moments",
+    "centroids",
+    "cost",
+    "dc_dp",
+    "previous_centroids",
+    "cell_costs",
+)
 
 
 def _finite(state: CoverageState) -> CoverageState:
@@ -268,8 +284,9 @@ def grid_points(domain: Domain, resolution: float) -> tuple[Array, Array, float]
 
 def grid_integrals(
     p: Array, w: Array, domain: Domain, density: Density, resolution: float
-) -> tuple[Array, Array, float]:
-    """Masses (22), first moments and cost (17) by the midpoint rule on a raster."""
+) -> tuple[Array, Array, float, Array]:
+    """Masses (22), first moments, cost (17) and each cell's term of it by the midpoint rule
+    on a raster."""
     xs, ys, area = grid_points(domain, resolution)
     X, Y = np.meshgrid(xs, ys, indexing="xy")
     pts = np.column_stack((X.ravel(), Y.ravel()))
@@ -277,6 +294,7 @@ def grid_integrals(
     masses = np.zeros(n)
     moments = np.zeros((n, 2))
     cost = 0.0
+    cells = np.zeros(n)
     for start in range(0, pts.shape[0], _GRID_CHUNK):
         q = pts[start : start + _GRID_CHUNK]
         f = np.asarray(density(q), dtype=np.float64) * area
@@ -285,8 +303,10 @@ def grid_integrals(
         masses += np.bincount(owner, weights=f, minlength=n)
         moments[:, 0] += np.bincount(owner, weights=f * q[:, 0], minlength=n)
         moments[:, 1] += np.bincount(owner, weights=f * q[:, 1], minlength=n)
-        cost += float(np.sum(f * d2[np.arange(q.shape[0]), owner]))
-    return masses, moments, cost
+        terms = f * d2[np.arange(q.shape[0]), owner]
+        cost += float(np.sum(terms))
+        cells += np.bincount(owner, weights=terms, minlength=n)
+    return masses, moments, cost, cells
 
 
 def boundary_factors(

@@ -99,6 +99,7 @@ class ExactResult(NamedTuple):
     panels: int
     unconverged_panels: int
     previous_centroids: Array | None = None
+    cell_costs: Array | None = None
 
 
 def exact_coverage(
@@ -201,7 +202,8 @@ def _on_cells(
             pieces, plus, minus, dens, mixture, geo, d, atol, need, previous if paired else None
         )
     vals = _cell_values(res, plus, minus, n, need)
-    masses, moments, cost = _moments(vals, comp, p, w)
+    masses, moments, cell_costs = _moments(vals, comp, p, w)
+    cost = float(cell_costs.sum())
     problem = _self_check(masses, geo, comp, d)
     if problem is not None:
         return problem
@@ -233,6 +235,7 @@ def _on_cells(
         panels=res.panels,
         unconverged_panels=res.unconverged,
         previous_centroids=previous_centroids,
+        cell_costs=cell_costs,
     )
 
 
@@ -319,9 +322,9 @@ def _cell_values(
     return np.where(use_r[:, None], cell[:, 1], cell[:, 0]).transpose(1, 0, 2)
 
 
-def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, Array, float]:
-    """Masses (22) ``(N,)``, first moments ``(N, 2)`` and the cost (17) from the per-component
-    cell values of :func:`_cell_values`."""
+def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, Array, Array]:
+    """Masses (22) ``(N,)``, first moments ``(N, 2)`` and each cell's term of the cost (17)
+    ``(N,)`` from the per-component cell values of :func:`_cell_values`."""
     wg = comp.weight
     m0, qx, qy, m2 = vals[0], vals[1], vals[2], vals[3]  # (N, G), moments about mu
     masses = m0 @ wg
@@ -332,7 +335,7 @@ def _moments(vals: Array, comp: Components, p: Array, w: Array) -> tuple[Array, 
     dx = mux - p[:, 0, None]  # (N, G): mu - p_i
     dy = muy - p[:, 1, None]
     second = m2 + 2.0 * (dx * qx + dy * qy) + (dx * dx + dy * dy) * m0
-    return masses, moments, float(((second @ wg) / (w * w)).sum())
+    return masses, moments, (second @ wg) / (w * w)
 
 
 def _integrate_screened(

@@ -95,11 +95,13 @@ class FilterResult:
 
     ``status``: ``solved`` (the QP, in the safe set), ``recovering`` (the QP, but some
     barrier is already violated: its rows ask for the way back), ``relaxed`` (the QP was
-    infeasible; barrier rows were softened) or ``braked`` (no solution: ``u = 0``).
+    infeasible; barrier rows were softened) or ``braked`` (no solution: ``u = 0``); ``off``
+    when no filter ran (:meth:`controllers.tracker.CoverageTracker.actuate` with
+    ``safety=False``).
     """
 
     u: Array
-    status: Literal["solved", "recovering", "relaxed", "braked"]
+    status: Literal["solved", "recovering", "relaxed", "braked", "off"]
     solver_status: str
     max_slack: float = 0.0
     active: ActiveRows | None = None

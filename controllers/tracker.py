@@ -3,11 +3,16 @@
 poses -> sensor points -> Kalman predict/correct -> Gaussian-mixture density
 -> weighted Voronoi coverage (16)-(37) -> nominal velocity (39) -> CBF-QP (15)
 -> unicycle commands within the wheel limits.
+
+:meth:`CoverageTracker.step` is :meth:`~CoverageTracker.plan` (up to the nominal velocity
+(39)) followed by :meth:`~CoverageTracker.actuate` (the filter and the unicycle mapping):
+the seam where another velocity (a learned policy's) can take the place of (39) and go
+through the same filter and mapping.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,14 +45,36 @@ HOLONOMIC = "holonomic"
 
 
 @dataclass(frozen=True)
+class Plan:
+    """The first half of a control step: estimate, cover, nominal velocity (39).
+
+    Attributes:
+        poses: ``(N,3)`` the poses the step starts from.
+        points: ``(N,2)`` controlled points (sensor positions).
+        frozen: ``(N,)`` robots out of the loop this step (lost contact).
+        density: the posterior Gaussian mixture.
+        coverage: the coverage state under it.
+        u_nominal: ``(N,2)`` coverage velocities (39) (zero for frozen robots).
+    """
+
+    poses: Array
+    points: Array
+    frozen: NDArray[np.bool_]
+    density: GaussianMixture
+    coverage: CoverageState
+    u_nominal: Array
+
+
+@dataclass(frozen=True)
 class StepOutput:
     """Everything one control step produced.
 
     Attributes:
         commands: ``(N,2)`` per robot: ``[v, w]`` for unicycles, ``[vx, vy]`` for holonomic robots.
         points: ``(N,2)`` controlled points (sensor positions).
-        u_nominal: ``(N,2)`` coverage velocities (39).
-        u_safe: ``(N,2)`` filtered velocities (15).
+        u_nominal: ``(N,2)`` the velocities that entered the filter: the coverage velocities
+            (39), or those given to :meth:`CoverageTracker.actuate` in their place.
+        u_safe: ``(N,2)`` filtered velocities (15) (with the filter off, ``u_nominal``).
         coverage: the coverage state under the posterior density.
         density: the posterior Gaussian mixture.
         safety: the safety filter's report.
@@ -107,10 +134,14 @@ class CoverageTracker:
         platform: DifferentialDriveParams,
         dt: float,
         settings: ControllerConfig,
+        coverage: Callable[..., CoverageState] = coverage_state,
     ) -> None:
         """``settings``: kappa, N_l, dc/dt on or off and the coverage method of (39) (a
         scenario's ``[controller]`` table, its variant resolved: ``weight_gain`` and
-        ``equal_weights`` are already in ``weights``, ``zones_for_all`` in ``safety``)."""
+        ``equal_weights`` are already in ``weights``, ``zones_for_all`` in ``safety``).
+        ``coverage``: the function with :func:`~controllers.coverage.coverage_state`'s
+        signature that computes the coverage (default: that function; another must return
+        what it returns, e.g. a memo shared by two trackers that cover the same density)."""
         self.weights = np.asarray(weights, dtype=np.float64)
         self.domain = tuple(float(v) for v in domain)
         self.kalman = kalman
@@ -128,18 +159,24 @@ class CoverageTracker:
             "mass_floor": settings.mass_floor,
         }
         self.use_centroid_rate = bool(settings.centroid_rate)
+        self.coverage = coverage
         self._previous_density: GaussianMixture | None = None
         self._previous_active: tuple[int, ...] = ()
         self._holonomic = np.array([d == HOLONOMIC for d in self.drives])
 
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario, drives: Sequence[str] | None = None, qp_solver: str = "auto"
+        cls,
+        scenario: Scenario,
+        drives: Sequence[str] | None = None,
+        qp_solver: str = "auto",
+        coverage: Callable[..., CoverageState] = coverage_state,
     ) -> CoverageTracker:
         """The controller a scenario describes; ``drives`` overrides the kinematics per robot
         (default: every robot a unicycle, as on the Robotarium); ``qp_solver`` is the safety
         filter's back end (``"auto"``: OSQP below 50 robots and PIQP from there on;
-        ``"osqp"``, ``"piqp"``, or ``"cvxopt"`` where neither is installed)."""
+        ``"osqp"``, ``"piqp"``, or ``"cvxopt"`` where neither is installed); ``coverage`` as
+        in the constructor."""
         n = scenario.n_robots
         drives = tuple(drives) if drives is not None else (GROUND,) * n
         if len(drives) != n:
@@ -195,6 +232,7 @@ class CoverageTracker:
             platform=platform,
             dt=pf.time_step,
             settings=scenario.controller,
+            coverage=coverage,
         )
 
     @property
@@ -211,7 +249,7 @@ class CoverageTracker:
         """Coverage of the active robots, reported for the whole team (inactive robots: no
         mass, centroid at their own point, zero Jacobian blocks); and the active robots'
         centroids under ``previous`` on the same cells (for dc/dt (38)), if given."""
-        cov = coverage_state(
+        cov = self.coverage(
             points, self.weights[active], self.domain, density, previous=previous,
             **self.coverage_kwargs,
         )  # fmt: skip
@@ -222,15 +260,20 @@ class CoverageTracker:
         masses = np.zeros(n)
         moments = np.zeros((n, 2))
         centroids = np.zeros((n, 2))
+        cells = np.zeros(n)
         dc_dp = np.zeros((2 * n, 2 * n))
         masses[active], moments[active], centroids[active] = (
             cov.masses,
             cov.first_moments,
             cov.centroids,
         )
+        if cov.cell_costs is not None:
+            cells[active] = cov.cell_costs
         dc_dp[np.ix_(_xy(active), _xy(active))] = cov.dc_dp
         neighbors = frozenset((int(active[i]), int(active[j])) for i, j in cov.neighbors)
-        team = CoverageState(masses, moments, centroids, cov.cost, dc_dp, neighbors, cov.method)
+        team = CoverageState(
+            masses, moments, centroids, cov.cost, dc_dp, neighbors, cov.method, cell_costs=cells
+        )
         return team, before
 
     def sensor_points(self, poses: ArrayLike) -> Array:
@@ -243,7 +286,7 @@ class CoverageTracker:
     def step(
         self, poses: ArrayLike, measurements: Sequence[Measurement], inactive: Sequence[int] = ()
     ) -> StepOutput:
-        """One control step.
+        """One control step: :meth:`plan`, then :meth:`actuate` with the coverage velocities.
 
         Args:
             poses: ``(N,3)`` robot poses ``[x, y, theta]``.
@@ -252,6 +295,13 @@ class CoverageTracker:
                 the coverage, their measurements are ignored, and the safety filter keeps
                 them still as fixed obstacles for the others.
         """
+        return self.actuate(self.plan(poses, measurements, inactive))
+
+    def plan(
+        self, poses: ArrayLike, measurements: Sequence[Measurement], inactive: Sequence[int] = ()
+    ) -> Plan:
+        """The first half of :meth:`step` (same arguments): Kalman predict/correct, the
+        posterior density, and :meth:`nominal` (coverage and the velocities (39))."""
         P = np.asarray(poses, dtype=np.float64)
         if P.shape != (self.n_robots, 3):
             raise ValueError(f"poses must be ({self.n_robots},3), got {P.shape}")
@@ -262,6 +312,21 @@ class CoverageTracker:
         self.kalman.step(points, [m for m in measurements if not frozen[m.robot]])
         means, covs = self.kalman.position_marginals()
         density = GaussianMixture(means, covs)
+        cov, u_nom = self.nominal(points, density, active)
+        return Plan(P, points, frozen, density, cov, u_nom)
+
+    def nominal(
+        self, points: Array, density: GaussianMixture, active: NDArray[np.int64] | None = None
+    ) -> tuple[CoverageState, Array]:
+        """Coverage (16)-(37) of ``density`` by the ``active`` robots (default: all) at
+        ``points`` ``(N,2)``, and their velocities (39) ``(N,2)`` (zero for the others).
+
+        dc/dt (38) compares with the density of the previous call, when that call had the
+        same active robots (and the scenario uses it); this call's density becomes the next
+        call's reference.
+        """
+        if active is None:
+            active = np.arange(self.n_robots)
         rate = (
             self.use_centroid_rate
             and self._previous_density is not None
@@ -281,15 +346,32 @@ class CoverageTracker:
         u_nom[active] = coverage_velocity(
             points[active], cov.centroids[active], dc_dp, dc_dt, self.kappa, self.neumann_terms
         )
-        result = self.safety.filter(points, u_nom, P, frozen=frozen)
-        commands = si_to_uni(result.u, P, self.platform.projection_distance)
+        return cov, u_nom
+
+    def actuate(self, plan: Plan, u: ArrayLike | None = None, *, safety: bool = True) -> StepOutput:
+        """The second half of :meth:`step`: the velocities ``u`` ``(N,2)`` (default: the
+        plan's coverage velocities (39)) through the CBF-QP (15), then to unicycle commands.
+
+        ``safety=False`` skips the filter (frozen robots are still held at zero): ``u`` goes
+        to the unicycle mapping as it is, and the report's status is ``"off"``.
+        """
+        n = self.n_robots
+        u_in = plan.u_nominal if u is None else np.array(u, dtype=np.float64)
+        if u_in.shape != (n, 2):
+            raise ValueError(f"velocities must be ({n},2), got {u_in.shape}")
+        if safety:
+            result = self.safety.filter(plan.points, u_in, plan.poses, frozen=plan.frozen)
+        else:
+            held = np.where(plan.frozen[:, None], 0.0, u_in)
+            result = FilterResult(held, "off", "safety filter off")
+        commands = si_to_uni(result.u, plan.poses, self.platform.projection_distance)
         commands[self._holonomic] = result.u[self._holonomic]
         return StepOutput(
             commands=commands,
-            points=points,
-            u_nominal=u_nom,
+            points=plan.points,
+            u_nominal=u_in,
             u_safe=result.u,
-            coverage=cov,
-            density=density,
+            coverage=plan.coverage,
+            density=plan.density,
             safety=result,
         )

@@ -22,7 +22,6 @@ import io
 import json
 import signal
 import threading
-import time
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -32,17 +31,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.config import Scenario, draw_priors
-from controllers.coverage import coverage_state
-from controllers.tracker import CoverageTracker, measurement_model, zone_from_config
+from controllers.config import Scenario
+from controllers.tracker import CoverageTracker, zone_from_config
 from robotarium_shim.app.atomic import replacing
+from robotarium_shim.app.closed_loop import (
+    ClosedLoop,
+    initial_poses,
+    robotarium_arena,
+    sensing_state,
+    world,
+)
 from robotarium_shim.app.progress import Progress
 from robotarium_shim.app.scenario_io import write_scenario
-from robotarium_shim.backends.base import BackendError
 from robotarium_shim.backends.registry import create_backend
-from robotarium_shim.rps.generations import CLASSIC
 from robotarium_shim.rps.robotarium import Robotarium
-from vehicles.targets import VirtualTargets, world_streams
 
 Array = NDArray[np.float64]
 
@@ -206,17 +208,9 @@ INTERVENTION_TOL = 1e-6
 def sensing_cost(scenario: Scenario, controller: CoverageTracker, out_k, lost) -> float:
     """The cost (17) of this step with the scenario's weights f_pc(r): the controller's own
     cost, or, when it partitions with other weights (the ``homogeneous`` variant), (17)
-    evaluated at its points under its posterior, so that costs compare across variants."""
-    weights = scenario.sensing_weights()
-    if np.array_equal(weights, controller.weights):
-        return float(out_k.coverage.cost)
-    active = np.setdiff1d(np.arange(weights.size), np.asarray(lost, dtype=np.int64))
-    c = scenario.controller
-    state = coverage_state(
-        out_k.points[active], weights[active], scenario.arena.bounds, out_k.density,
-        c.coverage_method, c.grid_resolution, mass_floor=c.mass_floor, jacobian=False,
-    )  # fmt: skip
-    return float(state.cost)
+    evaluated at its points under its posterior, so that costs compare across variants
+    (:func:`~robotarium_shim.app.closed_loop.sensing_state`)."""
+    return float(sensing_state(scenario, controller, out_k, lost).cost)
 
 
 def _after(k: int, start: int) -> slice:
@@ -298,23 +292,17 @@ def run_experiment(
         raise ValueError(f"steps must be >= 1, got {steps}")
     prepare_output(out)
 
-    target_rng, sensor_rng, prior_rng = world_streams(seed)
-    scenario = draw_priors(scenario, prior_rng)
+    scenario, target_rng, sensor_rng = world(scenario, seed)
     write_scenario(out / "scenario.toml", scenario, steps=steps, seed=seed)
     n = scenario.n_robots
-    poses0 = np.array([r.initial_pose for r in scenario.robots], dtype=np.float64).T
+    poses0 = initial_poses(scenario)
     chosen = None
     if robotarium_factory is None:
         options = experiment_backend_options(scenario, backend, out, backend_options)
         chosen = create_backend(backend, poses0, scenario.platform.time_step, **options)
 
-        # an arena other than the Robotarium's (the swarm scenarios) is checked as it is
-        robotarium_arena = (
-            None if scenario.arena.bounds == CLASSIC.bounds else scenario.arena.bounds
-        )
-
         def robotarium_factory(**kwargs):
-            return Robotarium(backend=chosen, arena=robotarium_arena, **kwargs)
+            return Robotarium(backend=chosen, arena=robotarium_arena(scenario), **kwargs)
 
     try:
         r = robotarium_factory(
@@ -324,10 +312,10 @@ def run_experiment(
         if chosen is not None:
             chosen.close()  # lands what it flew and stops the emulators it started
         raise
+    log = RunLog()
     try:
-        controller = CoverageTracker.from_scenario(scenario, drives=r.backend.kinds())
-        targets = VirtualTargets.from_scenario(scenario)
-        sensing = measurement_model(scenario)
+        loop = ClosedLoop(scenario, r, target_rng, sensor_rng, log)
+        controller = loop.controller
         live = None
         if show:
             from robotarium_shim.app.figures import LiveView
@@ -337,34 +325,18 @@ def run_experiment(
         r.backend.close()  # nothing ran yet: release what the backend holds
         raise
 
-    log = RunLog()
     error: str | None = None
     bar = Progress(steps, enabled=progress)
     final_points = None
     try:
         with interrupt_signals():
             for k in range(steps):
-                x = r.get_poses()
-                poses = x.T
-                truth = targets.step(target_rng)
-                points = controller.sensor_points(poses)
-                measurements = targets.measure(sensor_rng, points, sensing)
-                t0 = time.perf_counter()
-                lost = r.backend.lost()
-                if len(lost) == n:
-                    raise BackendError(f"step {k}: every robot's vehicle is lost ({n} of {n})")
-                out_k = controller.step(poses, measurements, inactive=lost)
-                step_time = time.perf_counter() - t0
-                r.set_velocities(np.arange(n), out_k.commands.T)
-                r.step()
-                cost = sensing_cost(scenario, controller, out_k, lost)
-                log.record(poses, truth, controller.kalman.estimates, measurements, out_k, cost)
-                log.step_time.append(step_time)  # every array of the log has one entry per step
+                sensed = loop.sense()
+                out_k = loop.act()
                 if live is not None:
-                    live.update(k, poses, out_k, truth, measurements)
+                    live.update(k, sensed.poses, out_k, sensed.truth, sensed.measurements)
                 bar.update(k + 1)
-            x_final = r.get_poses()
-            final_points = controller.sensor_points(x_final.T)
+            final_points = loop.final_points()
             with contextlib.redirect_stdout(io.StringIO()) as report:
                 r.call_at_scripts_end()
             robotarium_report = report.getvalue()
