@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("pymavlink", "cvxpy", "mavsdk", "dask", "distributed")
+HEAVY = ("pymavlink", "cvxpy", "mavsdk", "dask", "distributed", "pettingzoo", "gymnasium")
 
 
 def imported_modules(folder: str) -> set[str]:

@@ -1,0 +1,168 @@
+"""The tracking environment's speed and the baselines' returns, on the paper scenario.
+
+Timing (``--steps`` steps of seed 0, ``--repeats`` rounds, the configurations interleaved
+in each round so that a change of load hits them alike):
+
+- ``controller_loop`` (the anchor): ``ClosedLoop.sense()`` + ``act()``, the loop of
+  ``hetcov run`` with nothing around it;
+- ``env_paper``: ``TrackingParallelEnv`` driven by ``CoverageTrackerPolicy.for_env`` (the
+  policy shares the environment's coverage memo, so (39) is computed once a step);
+- ``env_paper_own_coverage``: the same policy computing its own coverage;
+- ``env_random``: the environment driven by uniform actions in the action Box.
+
+Each configuration's median seconds per step over the rounds gives its steps per second;
+``ratio_to_anchor`` is the median over the rounds of (its time / the anchor's time in the
+same round); ``overhead`` is ``ratio_to_anchor - 1``.  Setup (building the loop, reset)
+is not timed.
+
+Returns (``--episodes`` seeds from 0, full episodes of the scenario's steps): the team
+return, the mean cost (17) per step, the final RMSE per target (``compute_metrics`` on the
+environment's log, as ``hetcov run`` computes it), the Robotarium's error counts and the
+filter's constraint violations, for the paper policy, the random policy with the filter,
+and the random policy without it.
+
+Prints one JSON object on stdout; progress on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from controllers.coverage import coverage_state  # noqa: E402
+from robotarium_shim.app.closed_loop import (  # noqa: E402
+    ClosedLoop,
+    initial_poses,
+    robotarium_arena,
+    world,
+)
+from robotarium_shim.app.envs.policies import (  # noqa: E402
+    CoverageTrackerPolicy,
+    RandomPolicy,
+    rollout,
+)
+from robotarium_shim.app.envs.tracking import TrackingParallelEnv  # noqa: E402
+from robotarium_shim.app.experiment import RunLog, compute_metrics  # noqa: E402
+from robotarium_shim.app.scenario_io import load_scenario  # noqa: E402
+from robotarium_shim.backends.registry import create_backend  # noqa: E402
+from robotarium_shim.rps.robotarium import Robotarium  # noqa: E402
+
+
+def time_controller_loop(scenario, seed: int, steps: int) -> float:
+    """Seconds per step of the bare loop (``hetcov run``'s, without files or progress)."""
+    sc, target_rng, sensor_rng = world(scenario, seed)
+    poses0 = initial_poses(sc)
+    backend = create_backend("sim", poses0, sc.platform.time_step)
+    r = Robotarium(number_of_robots=sc.n_robots, show_figure=False, sim_in_real_time=False,
+                   initial_conditions=poses0, backend=backend, arena=robotarium_arena(sc))  # fmt: skip
+    loop = ClosedLoop(sc, r, target_rng, sensor_rng, RunLog())
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        loop.sense()
+        loop.act()
+    return (time.perf_counter() - t0) / steps
+
+
+def time_env(env: TrackingParallelEnv, policy, seed: int, steps: int) -> float:
+    """Seconds per step of ``env`` driven by ``policy`` (reset not timed)."""
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        obs, *_ = env.step(policy(obs))
+    return (time.perf_counter() - t0) / steps
+
+
+def timing(scenario, steps: int, repeats: int) -> dict:
+    env = TrackingParallelEnv(scenario, max_steps=steps)
+    shared = CoverageTrackerPolicy.for_env(env)
+    own = CoverageTrackerPolicy(env.scenario, env.layout, env.possible_agents, coverage_state)
+    configs = {
+        "controller_loop": lambda: time_controller_loop(scenario, 0, steps),
+        "env_paper": lambda: time_env(env, shared, 0, steps),
+        "env_paper_own_coverage": lambda: time_env(env, own, 0, steps),
+        "env_random": lambda: time_env(env, RandomPolicy(env, seed=0), 0, steps),
+    }
+    times: dict[str, list[float]] = {name: [] for name in configs}
+    for k in range(repeats):
+        for name, run in configs.items():
+            times[name].append(run())
+        print(f"round {k + 1}/{repeats}: "
+              + ", ".join(f"{n} {1e3 * t[-1]:.2f} ms" for n, t in times.items()), file=sys.stderr)  # fmt: skip
+    anchor = np.array(times["controller_loop"])
+    out = {}
+    for name, t in times.items():
+        ratio = float(np.median(np.array(t) / anchor))
+        out[name] = {
+            "steps_per_second": float(1.0 / np.median(t)),
+            "step_ms_median": float(1e3 * np.median(t)),
+            "step_ms_per_round": [float(1e3 * v) for v in t],
+            "ratio_to_anchor": ratio,
+            "overhead": ratio - 1.0,
+        }
+    return out
+
+
+def episodes(scenario, count: int) -> dict:
+    rows = {}
+    setups = {
+        "paper": ({}, lambda env: CoverageTrackerPolicy.for_env(env)),
+        "random": ({}, lambda env: RandomPolicy(env, seed=1)),
+        "random_no_filter": ({"safety_filter": False}, lambda env: RandomPolicy(env, seed=1)),
+    }
+    for name, (options, make_policy) in setups.items():
+        env = TrackingParallelEnv(scenario, **options)
+        policy = make_policy(env)
+        results = []
+        for seed in range(count):
+            t0 = time.perf_counter()
+            ep = rollout(env, policy, seed=seed)
+            seconds = time.perf_counter() - t0
+            m = compute_metrics(env.loop.scenario, env.log, env.loop.robotarium.errors, seed,
+                                env.loop.current.plan.points)  # fmt: skip
+            results.append({
+                "seed": seed, "return": ep.team_return, "steps": ep.steps,
+                "terminated": ep.terminated, "mean_cost": float(np.mean(m["cost"])),
+                "final_rmse": m["final_rmse"], "robotarium_errors": ep.robotarium_errors,
+                "violations": ep.violations, "steps_per_second": ep.steps / seconds,
+            })  # fmt: skip
+            print(f"{name} seed {seed}: return {ep.team_return:.3f} over {ep.steps} steps",
+                  file=sys.stderr)  # fmt: skip
+        env.close()
+        rows[name] = {
+            "episodes": results,
+            "mean_return": float(np.mean([r["return"] for r in results])),
+        }
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--steps", type=int, default=300, help="timed steps per round")
+    parser.add_argument("--repeats", type=int, default=5, help="timing rounds")
+    parser.add_argument("--episodes", type=int, default=3, help="seeds for the returns table")
+    args = parser.parse_args(argv)
+    scenario = load_scenario(args.scenario)
+    result = {
+        "scenario": scenario.name,
+        "load_average_before": list(os.getloadavg()),
+        "timing": timing(scenario, args.steps, args.repeats),
+        "returns": episodes(scenario, args.episodes) if args.episodes > 0 else {},
+        "load_average_after": list(os.getloadavg()),
+    }
+    json.dump(result, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
