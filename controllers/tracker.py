@@ -46,7 +46,8 @@ HOLONOMIC = "holonomic"
 
 @dataclass(frozen=True)
 class Plan:
-    """The first half of a control step: estimate, cover, nominal velocity (39).
+    """The first half of a control step: estimate and cover, up to the nominal velocity
+    (39) (:meth:`CoverageTracker.nominal_velocity`).
 
     Attributes:
         poses: ``(N,3)`` the poses the step starts from.
@@ -54,7 +55,7 @@ class Plan:
         frozen: ``(N,)`` robots out of the loop this step (lost contact).
         density: the posterior Gaussian mixture.
         coverage: the coverage state under it.
-        u_nominal: ``(N,2)`` coverage velocities (39) (zero for frozen robots).
+        dc_dt: ``(A,2)`` the centroid rate (38) of the active robots, or None.
     """
 
     poses: Array
@@ -62,7 +63,11 @@ class Plan:
     frozen: NDArray[np.bool_]
     density: GaussianMixture
     coverage: CoverageState
-    u_nominal: Array
+    dc_dt: Array | None
+
+    @property
+    def active(self) -> NDArray[np.int64]:
+        return np.flatnonzero(~self.frozen)
 
 
 @dataclass(frozen=True)
@@ -301,7 +306,7 @@ class CoverageTracker:
         self, poses: ArrayLike, measurements: Sequence[Measurement], inactive: Sequence[int] = ()
     ) -> Plan:
         """The first half of :meth:`step` (same arguments): Kalman predict/correct, the
-        posterior density, and :meth:`nominal` (coverage and the velocities (39))."""
+        posterior density, its coverage and dc/dt (38) (:meth:`cover`)."""
         P = np.asarray(poses, dtype=np.float64)
         if P.shape != (self.n_robots, 3):
             raise ValueError(f"poses must be ({self.n_robots},3), got {P.shape}")
@@ -312,21 +317,27 @@ class CoverageTracker:
         self.kalman.step(points, [m for m in measurements if not frozen[m.robot]])
         means, covs = self.kalman.position_marginals()
         density = GaussianMixture(means, covs)
-        cov, u_nom = self.nominal(points, density, active)
-        return Plan(P, points, frozen, density, cov, u_nom)
+        cov, dc_dt = self.cover(points, density, active)
+        return Plan(P, points, frozen, density, cov, dc_dt)
 
     def nominal(
         self, points: Array, density: GaussianMixture, active: NDArray[np.int64] | None = None
     ) -> tuple[CoverageState, Array]:
         """Coverage (16)-(37) of ``density`` by the ``active`` robots (default: all) at
-        ``points`` ``(N,2)``, and their velocities (39) ``(N,2)`` (zero for the others).
-
-        dc/dt (38) compares with the density of the previous call, when that call had the
-        same active robots (and the scenario uses it); this call's density becomes the next
-        call's reference.
-        """
+        ``points`` ``(N,2)``, and their velocities (39) ``(N,2)`` (zero for the others):
+        :meth:`cover`, then (39)."""
         if active is None:
             active = np.arange(self.n_robots)
+        cov, dc_dt = self.cover(points, density, active)
+        return cov, self._velocity(points, cov, dc_dt, active)
+
+    def cover(
+        self, points: Array, density: GaussianMixture, active: NDArray[np.int64]
+    ) -> tuple[CoverageState, Array | None]:
+        """Coverage (16)-(37) of ``density`` by the ``active`` robots at ``points``, and
+        their dc/dt (38), or None: it compares with the density of the previous call, when
+        that call had the same active robots (and the scenario uses it); this call's
+        density becomes the next call's reference."""
         rate = (
             self.use_centroid_rate
             and self._previous_density is not None
@@ -341,22 +352,32 @@ class CoverageTracker:
             dc_dt = centroid_rate(cov.centroids[active], before, self.dt)
         self._previous_density = density
         self._previous_active = tuple(active)
+        return cov, dc_dt
+
+    def nominal_velocity(self, plan: Plan) -> Array:
+        """The nominal velocities (39) ``(N,2)`` of a plan (zero for frozen robots)."""
+        return self._velocity(plan.points, plan.coverage, plan.dc_dt, plan.active)
+
+    def _velocity(
+        self, points: Array, cov: CoverageState, dc_dt: Array | None, active: NDArray[np.int64]
+    ) -> Array:
         u_nom = np.zeros((self.n_robots, 2))
         dc_dp = cov.dc_dp[np.ix_(_xy(active), _xy(active))]
         u_nom[active] = coverage_velocity(
             points[active], cov.centroids[active], dc_dp, dc_dt, self.kappa, self.neumann_terms
         )
-        return cov, u_nom
+        return u_nom
 
     def actuate(self, plan: Plan, u: ArrayLike | None = None, *, safety: bool = True) -> StepOutput:
         """The second half of :meth:`step`: the velocities ``u`` ``(N,2)`` (default: the
-        plan's coverage velocities (39)) through the CBF-QP (15), then to unicycle commands.
+        plan's coverage velocities (39), :meth:`nominal_velocity`) through the CBF-QP (15),
+        then to unicycle commands.
 
         ``safety=False`` skips the filter (frozen robots are still held at zero): ``u`` goes
         to the unicycle mapping as it is, and the report's status is ``"off"``.
         """
         n = self.n_robots
-        u_in = plan.u_nominal if u is None else np.array(u, dtype=np.float64)
+        u_in = self.nominal_velocity(plan) if u is None else np.array(u, dtype=np.float64)
         if u_in.shape != (n, 2):
             raise ValueError(f"velocities must be ({n},2), got {u_in.shape}")
         if safety:

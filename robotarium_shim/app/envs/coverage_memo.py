@@ -34,9 +34,10 @@ def _same(a: Any, b: Any) -> bool:
     mixtures by their arrays)."""
     if a is b:
         return True
+    if isinstance(a, np.ndarray) and isinstance(b, np.ndarray):
+        return a.dtype == b.dtype and a.shape == b.shape and bool((a == b).all())
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        return a.dtype == b.dtype and a.shape == b.shape and bool(np.array_equal(a, b))
+        return False
     if isinstance(a, GaussianMixture) and isinstance(b, GaussianMixture):
         return all(_same(x, y) for x, y in ((a.means, b.means), (a.covariances, b.covariances),
                                             (a.weights, b.weights)))  # fmt: skip
@@ -60,10 +61,27 @@ class CoverageMemo:
         self.misses = 0
 
     def __call__(self, *args: Any, **kwargs: Any) -> CoverageState:
-        if self._args is not None and _same(self._args, (args, kwargs)):
+        last = self._args
+        if (
+            last is not None
+            and len(last[0]) == len(args)
+            and last[1].keys() == kwargs.keys()
+            and all(_same(a, b) for a, b in zip(last[0], args, strict=True))
+            and all(_same(last[1][k], v) for k, v in kwargs.items())
+        ):
             self.hits += 1
             return self._value  # type: ignore[return-value]
         self.misses += 1
         value = coverage_state(*args, **kwargs)
         self._args, self._value = (_kept(args), _kept(kwargs)), value
         return value
+
+    def mixture(self, means: Any, covariances: Any) -> GaussianMixture:
+        """The density the last call covered, when it has these means and covariances
+        (bit for bit; then the next call's check is by identity), else a new one."""
+        last = self._args[0][3] if self._args is not None and len(self._args[0]) > 3 else None
+        if isinstance(last, GaussianMixture) and last.weights is not None:
+            m, c = np.asarray(means, dtype=np.float64), np.asarray(covariances, dtype=np.float64)
+            if _same(last.means, m) and _same(last.covariances, c) and (last.weights == 1).all():
+                return last
+        return GaussianMixture(means, covariances)

@@ -96,6 +96,18 @@ class ObservationLayout:
             return value.reshape(*lead, self.n_neighbours, _NEIGHBOUR)
         return value
 
+    def position_marginals(self, obs: Array) -> tuple[Array, Array]:
+        """The posterior's position parts from one observation: means ``(M,2)`` and
+        covariances ``(M,2,2)`` (the density the paper's robots cover)."""
+        s = self._slices
+        means = np.asarray(obs[s["estimates"]], dtype=np.float64).reshape(-1, _STATE)[:, :2]
+        tri = np.asarray(obs[s["covariances"]], dtype=np.float64).reshape(-1, _COV)
+        covs = np.empty((tri.shape[0], 2, 2))
+        covs[:, 0, 0] = tri[:, 0]  # P00
+        covs[:, 0, 1] = covs[:, 1, 0] = tri[:, 1]  # P01
+        covs[:, 1, 1] = tri[:, 4]  # P11
+        return means, covs
+
     def bounds(self, radii: Sequence[float]) -> tuple[Array, Array]:
         """``low`` and ``high`` ``(size,)`` of every robot's observation (one space for the
         whole team, so that a policy can be shared): unbounded where a value is (positions,

@@ -59,8 +59,11 @@ class CoverageTrackerPolicy:
         # is drawn only because the constructor asks for one.
         self.scenario = draw_priors(scenario, np.random.default_rng(0))
         self.layout = layout
+        self._point = layout.slices()["point"]
         self.agents = tuple(agents)
         self._coverage = coverage
+        # the memo hands back the density it last covered when the posterior is that one
+        self._mixture = getattr(coverage, "mixture", GaussianMixture)
         self.reset()
 
     @classmethod
@@ -81,11 +84,11 @@ class CoverageTrackerPolicy:
             raise ValueError(
                 f"observations: the paper's policy needs every robot's, missing {missing}"
             )
-        obs = np.stack([np.asarray(observations[a], dtype=np.float64) for a in self.agents])
-        points = self.layout.field(obs, "point")
-        estimates = self.layout.field(obs[0], "estimates")
-        covariances = self.layout.field(obs[0], "covariances")
-        density = GaussianMixture(estimates[:, :2], covariances[:, :2, :2])
+        obs = [np.asarray(observations[a], dtype=np.float64) for a in self.agents]
+        if any(o.shape != (self.layout.size,) for o in obs):
+            raise ValueError(f"observations must have {self.layout.size} entries each")
+        points = np.array([o[self._point] for o in obs])
+        density = self._mixture(*self.layout.position_marginals(obs[0]))
         _, u = self.tracker.nominal(points, density)
         return u
 

@@ -176,9 +176,16 @@ class TrackingParallelEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents)
         }
         safety = self.loop.controller.safety
-        self._zone_groups = group_robots(
-            [(z, i) for i, zones in enumerate(safety.zones) for z in zones]
-        )
+        self._zone_groups = [  # each zone, its robots and its column of VIOLATIONS
+            (
+                zone,
+                robots,
+                VIOLATIONS.index("arena" if isinstance(zone, RectangleKeepIn) else "zone"),
+            )
+            for zone, robots in group_robots(
+                [(z, i) for i, zones in enumerate(safety.zones) for z in zones]
+            )
+        ]
         self._limit_groups = group_robots([(lim, i) for i, lim in enumerate(safety.limits)])
         self._kinds = kind_codes([r.kind for r in sc.robots])
         self._radii = np.array(radii, dtype=np.float64)
@@ -251,12 +258,9 @@ class TrackingParallelEnv(ParallelEnv):
             raise RuntimeError("the coverage returned no cell_costs: cannot share the cost (17)")
         x, P = self._posterior()
         error = _tracking_error(x, sensed.truth)
-        rewards_arr = (
-            -share
-            - self.tracking_weight * error
-            - self.violation_penalty * flags.sum(axis=1)
-            - self.error_penalty * fatal
-        )
+        rewards_arr = -share - (self.tracking_weight * error + self.error_penalty * fatal)
+        if self.violation_penalty:
+            rewards_arr = rewards_arr - self.violation_penalty * flags.sum(axis=1)
         terminated = self.on_error == "terminate" and fatal > 0
         truncated = loop.steps_done >= self.max_steps and not terminated
         agents = self.agents
@@ -323,9 +327,13 @@ class TrackingParallelEnv(ParallelEnv):
         p = sensed.plan.points
         n = p.shape[0]
         flags = np.zeros((n, len(VIOLATIONS)), dtype=bool)
-        for zone, robots in self._zone_groups:
-            h = zone.barrier_many(p[robots])[0]
-            flags[robots, 1 if isinstance(zone, RectangleKeepIn) else 0] |= h.min(axis=1) < 0
+        for zone, robots, column in self._zone_groups:
+            everyone = robots.size == n
+            h = zone.barrier_many(p if everyone else p[robots])[0]
+            if everyone:
+                flags[:, column] |= h.min(axis=1) < 0
+            else:
+                flags[robots, column] |= h.min(axis=1) < 0
         if n > 1:
             flags[:, 2] = pairs[1].min(axis=1) < self.loop.controller.safety.pair.distance
         if limits is not None:
@@ -404,7 +412,8 @@ class TrackingParallelEnv(ParallelEnv):
 
 def _tracking_error(estimates: Array, truth: Array) -> float:
     """The targets' mean position error (m) of the posterior means ``(M,4)``."""
-    return float(np.mean(np.linalg.norm(estimates[:, :2] - truth[:, :2], axis=1)))
+    e = estimates[:, :2] - truth[:, :2]
+    return float(np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]).sum()) / e.shape[0]
 
 
 def parallel_env(**kwargs: Any) -> TrackingParallelEnv:
