@@ -103,3 +103,26 @@ def test_actuate_without_the_filter_passes_the_velocity_and_holds_frozen_robots(
     assert plan.coverage.cell_costs[2] == 0.0 and plan.coverage.cell_costs.sum() > 0
     with pytest.raises(ValueError, match=r"velocities must be \(5,2\)"):
         tracker.actuate(plan, np.zeros(5))
+
+
+def test_the_coverage_memo_answers_only_a_call_with_equal_arguments():
+    from robotarium_shim.app.envs.coverage_memo import CoverageMemo
+
+    memo = CoverageMemo()
+    p = np.array([[-0.4, 0.2], [0.6, 0.1], [0.0, -0.5]])
+    w = np.array([5.0, 6.0, 7.0])
+    first = memo(p, w, D, MIX, previous=None, method="exact")
+    ref = coverage_state(p, w, D, MIX, previous=None, method="exact")
+    np.testing.assert_array_equal(first.centroids, ref.centroids)
+    assert memo(p.copy(), w.copy(), D, GaussianMixture(MIX.means.copy(), MIX.covariances.copy()),
+                previous=None, method="exact") is first  # fmt: skip
+    assert (memo.hits, memo.misses) == (1, 1)
+    p[0, 0] += 1e-15  # the caller's buffer changes: the memo kept its own copy
+    moved = memo(p, w, D, MIX, previous=None, method="exact")
+    assert moved is not first and memo.misses == 2
+    other = memo(p, w, D, MIX, previous=MIX, method="exact")  # another dc/dt reference
+    assert other is not moved and other.previous_centroids is not None and memo.misses == 3
+    # the density last covered, handed back for equal means and covariances (else a new one)
+    assert memo.mixture(MIX.means.copy(), MIX.covariances.copy()) is MIX
+    fresh = memo.mixture(MIX.means + 0.1, MIX.covariances)
+    assert fresh is not MIX and np.array_equal(fresh.means, MIX.means + 0.1)

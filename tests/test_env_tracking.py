@@ -329,6 +329,22 @@ def test_the_gym_wrapper_scales_actions_and_sums_the_rewards():
     assert not terminated and not truncated and set(info["agents"]) == set(p.possible_agents)
 
 
+def test_the_paper_policy_runs_through_the_gym_wrapper_as_through_the_parallel_env():
+    g = CentralisedTrackingEnv(max_steps=SHORT)
+    p = parallel_env(max_steps=SHORT)
+    gp, pp = CoverageTrackerPolicy.for_env(g), CoverageTrackerPolicy.for_env(p)
+    flat, _ = g.reset(seed=6)
+    obs, _ = p.reset(seed=6)
+    total_g = total_p = 0.0
+    for _ in range(SHORT):
+        flat, reward, *_ = g.step(g.join(gp(g.split(flat))))
+        obs, rewards, *_ = p.step(pp(obs))
+        total_g, total_p = total_g + reward, total_p + sum(rewards.values())
+    assert total_g == pytest.approx(total_p, rel=1e-9)
+    np.testing.assert_allclose(g.parallel.log.arrays()["poses"], p.log.arrays()["poses"],
+                               rtol=0, atol=1e-12)  # fmt: skip
+
+
 def test_the_paper_policy_beats_a_random_one():
     env = parallel_env(max_steps=100)
     paper = rollout(env, CoverageTrackerPolicy.for_env(env), seed=0)

@@ -54,6 +54,21 @@ class CentralisedTrackingEnv(gymnasium.Env):
     def _flat(self, observations: dict[str, Array]) -> Array:
         return np.concatenate([observations[a] for a in self.parallel.possible_agents])
 
+    def split(self, observation: Array) -> dict[str, Array]:
+        """The robots' observations in a flat one (for a policy of the parallel form)."""
+        size = self.parallel.layout.size
+        flat = np.asarray(observation, dtype=np.float64)
+        return {
+            a: flat[i * size : (i + 1) * size] for i, a in enumerate(self.parallel.possible_agents)
+        }
+
+    def join(self, actions: dict[str, Array]) -> Array:
+        """The flat, normalised action of the robots' velocities (m/s)."""
+        u = np.concatenate(
+            [np.asarray(actions[a], dtype=np.float64) for a in self.parallel.possible_agents]
+        )
+        return u / self.speed
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Array, dict[str, Any]]:

@@ -69,8 +69,9 @@ class CoverageTrackerPolicy:
     @classmethod
     def for_env(cls, env: Any) -> CoverageTrackerPolicy:
         """The policy for a :class:`~robotarium_shim.app.envs.tracking.TrackingParallelEnv`
-        (or a wrapper of one), sharing its coverage memo."""
-        base = env.unwrapped
+        (or a wrapper of one, or the Gymnasium ``CentralisedTrackingEnv``: then give it
+        ``env.split(obs)`` and step ``env.join(actions)``), sharing its coverage memo."""
+        base = getattr(env.unwrapped, "parallel", env.unwrapped)
         return cls(base.scenario, base.layout, base.possible_agents, coverage=base.coverage_memo)
 
     def reset(self) -> None:
