@@ -4,10 +4,10 @@ poses -> sensor points -> Kalman predict/correct -> Gaussian-mixture density
 -> weighted Voronoi coverage (16)-(37) -> nominal velocity (39) -> CBF-QP (15)
 -> unicycle commands within the wheel limits.
 
-:meth:`CoverageTracker.step` is :meth:`~CoverageTracker.plan` (up to the nominal velocity
-(39)) followed by :meth:`~CoverageTracker.actuate` (the filter and the unicycle mapping):
-the seam where another velocity (a learned policy's) can take the place of (39) and go
-through the same filter and mapping.
+:meth:`CoverageTracker.step` is :meth:`~CoverageTracker.plan` (estimate, cover, dc/dt)
+followed by :meth:`~CoverageTracker.actuate` ((39), the filter and the unicycle mapping).
+``actuate``'s velocity argument is the seam: another velocity (a learned policy's) takes the
+place of (39) and goes through the same filter and mapping.
 """
 
 from __future__ import annotations

@@ -5,8 +5,9 @@ nominal velocity (39) would enter the safety filter::
 
     sense():  x = r.get_poses()
               the targets move; the robots in range measure them (vehicles.targets)
-              the controller estimates and covers, and plans (39)   (CoverageTracker.plan)
-    act(u):   u (default: the plan's (39)) -> CBF-QP (15) -> unicycle (CoverageTracker.actuate)
+              Kalman filter, density, coverage, dc/dt (38)        (CoverageTracker.plan)
+    act(u):   u, or by default the plan's (39) -> CBF-QP (15) -> unicycle
+                                                                  (CoverageTracker.actuate)
               r.set_velocities(ids, dxu); r.step()
               the step is recorded in the run's log
 
@@ -94,7 +95,7 @@ class Sensed:
         truth: ``(M,4)`` the targets' true states after they moved.
         measurements: this step's measurements.
         lost: robots out of the loop (the backend lost them).
-        plan: the controller's plan (posterior, coverage, (39)).
+        plan: the controller's plan (posterior, coverage, dc/dt).
         sensing: the coverage at the scenario's weights (:func:`sensing_state`).
     """
 
@@ -105,7 +106,7 @@ class Sensed:
     lost: tuple[int, ...]
     plan: Plan
     sensing: CoverageState
-    plan_time: float
+    plan_time: float  # seconds of the controller's part of sense() (in the step time)
 
 
 class ClosedLoop:
