@@ -1,7 +1,8 @@
 """The tracking environment's speed and the baselines' returns, on the paper scenario.
 
 Timing (``--steps`` steps of seed 0, ``--repeats`` rounds, the configurations interleaved
-in each round so that a change of load hits them alike):
+in each round, each round starting with the next one, so that a change of load hits them
+alike):
 
 - ``controller_loop`` (the anchor): ``ClosedLoop.sense()`` + ``act()``, the loop of
   ``hetcov run`` with nothing around it;
@@ -96,9 +97,10 @@ def timing(scenario, steps: int, repeats: int) -> dict:
         "env_random": lambda: time_env(env, RandomPolicy(env, seed=0), 0, steps),
     }
     times: dict[str, list[tuple[float, float]]] = {name: [] for name in configs}
+    names = list(configs)
     for k in range(repeats):
-        for name, run in configs.items():
-            times[name].append(run())
+        for name in names[k % len(names) :] + names[: k % len(names)]:  # each first in turn
+            times[name].append(configs[name]())
         print(f"round {k + 1}/{repeats}: "
               + ", ".join(f"{n} {1e3 * t[-1][0]:.2f} ms" for n, t in times.items()), file=sys.stderr)  # fmt: skip
     anchor = np.array(times["controller_loop"])
