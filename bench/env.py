@@ -54,7 +54,8 @@ from robotarium_shim.app.envs.policies import (  # noqa: E402
     rollout,
 )
 from robotarium_shim.app.envs.tracking import TrackingParallelEnv  # noqa: E402
-from robotarium_shim.app.experiment import RunLog, compute_metrics  # noqa: E402
+from robotarium_shim.app.metrics import compute_metrics  # noqa: E402
+from robotarium_shim.app.runlog import RunLog  # noqa: E402
 from robotarium_shim.app.scenario_io import load_scenario  # noqa: E402
 from robotarium_shim.backends.registry import create_backend  # noqa: E402
 from robotarium_shim.rps.robotarium import Robotarium  # noqa: E402

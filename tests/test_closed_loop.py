@@ -126,3 +126,21 @@ def test_the_coverage_memo_answers_only_a_call_with_equal_arguments():
     assert memo.mixture(MIX.means.copy(), MIX.covariances.copy()) is MIX
     fresh = memo.mixture(MIX.means + 0.1, MIX.covariances)
     assert fresh is not MIX and np.array_equal(fresh.means, MIX.means + 0.1)
+
+
+def test_an_unwritable_output_folder_is_refused_before_the_first_plan(tmp_path, monkeypatch):
+    """hetcov run's loop plans through CoverageTracker.plan (ClosedLoop.sense), not step."""
+    from pathlib import Path
+
+    from robotarium_shim.app.experiment import OutputError, run_experiment
+
+    plans = []
+    monkeypatch.setattr(CoverageTracker, "plan", lambda self, *a, **k: plans.append(1))
+
+    def refuse(self, data):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "write_bytes", refuse)
+    with pytest.raises(OutputError, match="cannot write there"):
+        run_experiment(load_scenario("paper"), tmp_path / "o", steps=5, progress=False)
+    assert plans == []

@@ -29,7 +29,8 @@ from robotarium_shim.app.envs.policies import (  # noqa: E402
 )
 from robotarium_shim.app.envs.tracking import env as aec_env  # noqa: E402
 from robotarium_shim.app.envs.tracking import parallel_env  # noqa: E402
-from robotarium_shim.app.experiment import compute_metrics, run_experiment  # noqa: E402
+from robotarium_shim.app.experiment import run_experiment  # noqa: E402
+from robotarium_shim.app.metrics import compute_metrics  # noqa: E402
 from robotarium_shim.app.scenario_io import load_scenario  # noqa: E402
 
 SHORT = 20

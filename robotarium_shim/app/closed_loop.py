@@ -19,7 +19,7 @@ the environments (:mod:`robotarium_shim.app.envs`) call ``sense()`` for the obse
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -28,14 +28,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from controllers.config import Scenario, draw_priors
 from controllers.coverage import CoverageState, coverage_state
-from controllers.tracker import CoverageTracker, Plan, StepOutput, measurement_model
+from controllers.tracker import CoverageTracker, StepOutput, measurement_model
 from controllers.tracking import Measurement
+from robotarium_shim.app.metrics import sensing_state
 from robotarium_shim.backends.base import BackendError
 from robotarium_shim.rps.generations import CLASSIC
 from vehicles.targets import VirtualTargets, world_streams
 
 if TYPE_CHECKING:
-    from robotarium_shim.app.experiment import RunLog
+    from controllers.tracker import Plan
+    from robotarium_shim.app.runlog import RunLog
     from robotarium_shim.rps.robotarium import Robotarium
 
 Array = NDArray[np.float64]
@@ -59,30 +61,6 @@ def robotarium_arena(scenario: Scenario) -> tuple[float, float, float, float] | 
     """The ``arena`` argument of the Robotarium: None for the Robotarium's own, else the
     scenario's (the swarm scenarios), which the Robotarium then checks as it is."""
     return None if scenario.arena.bounds == CLASSIC.bounds else scenario.arena.bounds
-
-
-def sensing_state(
-    scenario: Scenario, controller: CoverageTracker, step: Plan | StepOutput, lost: Sequence[int]
-) -> CoverageState:
-    """The coverage of this step with the scenario's weights f_pc(r), whose ``cost`` is (17)
-    and ``cell_costs`` each robot's share: the controller's own, or, when it partitions with
-    other weights (the ``homogeneous`` variant), evaluated at its points under its posterior,
-    so that costs compare across variants."""
-    weights = scenario.sensing_weights()
-    if np.array_equal(weights, controller.weights):
-        return step.coverage
-    active = np.setdiff1d(np.arange(weights.size), np.asarray(lost, dtype=np.int64))
-    c = scenario.controller
-    state = coverage_state(
-        step.points[active], weights[active], scenario.arena.bounds, step.density,
-        c.coverage_method, c.grid_resolution, mass_floor=c.mass_floor, jacobian=False,
-    )  # fmt: skip
-    cells = np.zeros(weights.size)
-    cells[active] = state.cell_costs
-    return CoverageState(
-        state.masses, state.first_moments, state.centroids, state.cost, None, None,
-        state.method, cell_costs=cells,
-    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -119,6 +97,7 @@ class ClosedLoop:
         log: the run's log; every :meth:`act` records its step there.
         coverage: the controller's coverage function
             (:class:`~controllers.tracker.CoverageTracker`).
+        qp_solver: the safety filter's QP back end (``CoverageTracker.from_scenario``).
     """
 
     def __init__(
@@ -129,11 +108,12 @@ class ClosedLoop:
         sensor_rng: np.random.Generator,
         log: RunLog,
         coverage: Callable[..., CoverageState] = coverage_state,
+        qp_solver: str = "auto",
     ) -> None:
         self.scenario = scenario
         self.robotarium = robotarium
         self.controller = CoverageTracker.from_scenario(
-            scenario, drives=robotarium.backend.kinds(), coverage=coverage
+            scenario, drives=robotarium.backend.kinds(), qp_solver=qp_solver, coverage=coverage
         )
         self.targets = VirtualTargets.from_scenario(scenario)
         self.sensing = measurement_model(scenario)

@@ -55,7 +55,7 @@ from robotarium_shim.app.closed_loop import (
 )
 from robotarium_shim.app.envs.coverage_memo import CoverageMemo
 from robotarium_shim.app.envs.layout import ObservationLayout, kind_codes, observe, pairwise
-from robotarium_shim.app.experiment import RunLog
+from robotarium_shim.app.runlog import RunLog
 from robotarium_shim.app.scenario_io import load_scenario
 from robotarium_shim.backends.registry import create_backend
 from robotarium_shim.rps.robotarium import Robotarium
