@@ -3,11 +3,16 @@
 poses -> sensor points -> Kalman predict/correct -> Gaussian-mixture density
 -> weighted Voronoi coverage (16)-(37) -> nominal velocity (39) -> CBF-QP (15)
 -> unicycle commands within the wheel limits.
+
+:meth:`CoverageTracker.step` is :meth:`~CoverageTracker.plan` (estimate, cover, dc/dt)
+followed by :meth:`~CoverageTracker.actuate` ((39), the filter and the unicycle mapping).
+``actuate``'s velocity argument is the seam: another velocity (a learned policy's) takes the
+place of (39) and goes through the same filter and mapping.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,14 +46,41 @@ HOLONOMIC = "holonomic"
 
 
 @dataclass(frozen=True)
+class Plan:
+    """The first half of a control step: estimate and cover, up to the nominal velocity
+    (39) (:meth:`CoverageTracker.nominal_velocity`).
+
+    Attributes:
+        poses: ``(N,3)`` the poses the step starts from.
+        points: ``(N,2)`` controlled points (sensor positions).
+        frozen: ``(N,)`` robots out of the loop this step (lost contact).
+        density: the posterior Gaussian mixture.
+        coverage: the coverage state under it.
+        dc_dt: ``(A,2)`` the centroid rate (38) of the active robots, or None.
+    """
+
+    poses: Array
+    points: Array
+    frozen: NDArray[np.bool_]
+    density: GaussianMixture
+    coverage: CoverageState
+    dc_dt: Array | None
+
+    @property
+    def active(self) -> NDArray[np.int64]:
+        return np.flatnonzero(~self.frozen)
+
+
+@dataclass(frozen=True)
 class StepOutput:
     """Everything one control step produced.
 
     Attributes:
         commands: ``(N,2)`` per robot: ``[v, w]`` for unicycles, ``[vx, vy]`` for holonomic robots.
         points: ``(N,2)`` controlled points (sensor positions).
-        u_nominal: ``(N,2)`` coverage velocities (39).
-        u_safe: ``(N,2)`` filtered velocities (15).
+        u_nominal: ``(N,2)`` the velocities that entered the filter: the coverage velocities
+            (39), or those given to :meth:`CoverageTracker.actuate` in their place.
+        u_safe: ``(N,2)`` filtered velocities (15) (with the filter off, ``u_nominal``).
         coverage: the coverage state under the posterior density.
         density: the posterior Gaussian mixture.
         safety: the safety filter's report.
@@ -108,10 +140,14 @@ class CoverageTracker:
         platform: DifferentialDriveParams,
         dt: float,
         settings: ControllerConfig,
+        coverage: Callable[..., CoverageState] = coverage_state,
     ) -> None:
         """``settings``: kappa, N_l, dc/dt on or off and the coverage method of (39) (a
         scenario's ``[controller]`` table, its variant resolved: ``weight_gain`` and
-        ``equal_weights`` are already in ``weights``, ``zones_for_all`` in ``safety``)."""
+        ``equal_weights`` are already in ``weights``, ``zones_for_all`` in ``safety``).
+        ``coverage``: the function with :func:`~controllers.coverage.coverage_state`'s
+        signature that computes the coverage (default: that function; another must return
+        what it returns, e.g. a memo shared by two trackers that cover the same density)."""
         self.weights = np.asarray(weights, dtype=np.float64)
         self.domain = tuple(float(v) for v in domain)
         self.kalman = kalman
@@ -129,6 +165,7 @@ class CoverageTracker:
             "mass_floor": settings.mass_floor,
         }
         self.use_centroid_rate = bool(settings.centroid_rate)
+        self.coverage = coverage
         self._previous_density: GaussianMixture | None = None
         self._previous_active: tuple[int, ...] = ()
         self._geometry: CellGeometry | None = None
@@ -137,12 +174,17 @@ class CoverageTracker:
 
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario, drives: Sequence[str] | None = None, qp_solver: str = "auto"
+        cls,
+        scenario: Scenario,
+        drives: Sequence[str] | None = None,
+        qp_solver: str = "auto",
+        coverage: Callable[..., CoverageState] = coverage_state,
     ) -> CoverageTracker:
         """The controller a scenario describes; ``drives`` overrides the kinematics per robot
         (default: every robot a unicycle, as on the Robotarium); ``qp_solver`` is the safety
         filter's back end (``"auto"``: OSQP below 50 robots and PIQP from there on;
-        ``"osqp"``, ``"piqp"``, or ``"cvxopt"`` where neither is installed)."""
+        ``"osqp"``, ``"piqp"``, or ``"cvxopt"`` where neither is installed); ``coverage`` as
+        in the constructor."""
         n = scenario.n_robots
         drives = tuple(drives) if drives is not None else (GROUND,) * n
         if len(drives) != n:
@@ -198,6 +240,7 @@ class CoverageTracker:
             platform=platform,
             dt=pf.time_step,
             settings=scenario.controller,
+            coverage=coverage,
         )
 
     @property
@@ -216,7 +259,7 @@ class CoverageTracker:
         centroids under ``previous`` on the same cells (for dc/dt (38)), if given."""
         # The previous step's cells warm-start this step's while the same robots take part.
         same = self._geometry is not None and self._geometry_active == tuple(active)
-        cov = coverage_state(
+        cov = self.coverage(
             points, self.weights[active], self.domain, density, previous=previous,
             warm_start=self._geometry if same else True, **self.coverage_kwargs,
         )  # fmt: skip
@@ -228,15 +271,20 @@ class CoverageTracker:
         masses = np.zeros(n)
         moments = np.zeros((n, 2))
         centroids = np.zeros((n, 2))
+        cells = np.zeros(n)
         dc_dp = np.zeros((2 * n, 2 * n))
         masses[active], moments[active], centroids[active] = (
             cov.masses,
             cov.first_moments,
             cov.centroids,
         )
+        if cov.cell_costs is not None:
+            cells[active] = cov.cell_costs
         dc_dp[np.ix_(_xy(active), _xy(active))] = cov.dc_dp
         neighbors = frozenset((int(active[i]), int(active[j])) for i, j in cov.neighbors)
-        team = CoverageState(masses, moments, centroids, cov.cost, dc_dp, neighbors, cov.method)
+        team = CoverageState(
+            masses, moments, centroids, cov.cost, dc_dp, neighbors, cov.method, cell_costs=cells
+        )
         return team, before
 
     def sensor_points(self, poses: ArrayLike) -> Array:
@@ -249,7 +297,7 @@ class CoverageTracker:
     def step(
         self, poses: ArrayLike, measurements: Sequence[Measurement], inactive: Sequence[int] = ()
     ) -> StepOutput:
-        """One control step.
+        """One control step: :meth:`plan`, then :meth:`actuate` with the coverage velocities.
 
         Args:
             poses: ``(N,3)`` robot poses ``[x, y, theta]``.
@@ -258,6 +306,13 @@ class CoverageTracker:
                 the coverage, their measurements are ignored, and the safety filter keeps
                 them still as fixed obstacles for the others.
         """
+        return self.actuate(self.plan(poses, measurements, inactive))
+
+    def plan(
+        self, poses: ArrayLike, measurements: Sequence[Measurement], inactive: Sequence[int] = ()
+    ) -> Plan:
+        """The first half of :meth:`step` (same arguments): Kalman predict/correct, the
+        posterior density, its coverage and dc/dt (38) (:meth:`cover`)."""
         P = np.asarray(poses, dtype=np.float64)
         if P.shape != (self.n_robots, 3):
             raise ValueError(f"poses must be ({self.n_robots},3), got {P.shape}")
@@ -268,6 +323,27 @@ class CoverageTracker:
         self.kalman.step(points, [m for m in measurements if not frozen[m.robot]])
         means, covs = self.kalman.position_marginals()
         density = GaussianMixture(means, covs)
+        cov, dc_dt = self.cover(points, density, active)
+        return Plan(P, points, frozen, density, cov, dc_dt)
+
+    def nominal(
+        self, points: Array, density: GaussianMixture, active: NDArray[np.int64] | None = None
+    ) -> tuple[CoverageState, Array]:
+        """Coverage (16)-(37) of ``density`` by the ``active`` robots (default: all) at
+        ``points`` ``(N,2)``, and their velocities (39) ``(N,2)`` (zero for the others):
+        :meth:`cover`, then (39)."""
+        if active is None:
+            active = np.arange(self.n_robots)
+        cov, dc_dt = self.cover(points, density, active)
+        return cov, self._velocity(points, cov, dc_dt, active)
+
+    def cover(
+        self, points: Array, density: GaussianMixture, active: NDArray[np.int64]
+    ) -> tuple[CoverageState, Array | None]:
+        """Coverage (16)-(37) of ``density`` by the ``active`` robots at ``points``, and
+        their dc/dt (38), or None: it compares with the density of the previous call, when
+        that call had the same active robots (and the scenario uses it); this call's
+        density becomes the next call's reference."""
         rate = (
             self.use_centroid_rate
             and self._previous_density is not None
@@ -282,20 +358,47 @@ class CoverageTracker:
             dc_dt = centroid_rate(cov.centroids[active], before, self.dt)
         self._previous_density = density
         self._previous_active = tuple(active)
+        return cov, dc_dt
+
+    def nominal_velocity(self, plan: Plan) -> Array:
+        """The nominal velocities (39) ``(N,2)`` of a plan (zero for frozen robots)."""
+        return self._velocity(plan.points, plan.coverage, plan.dc_dt, plan.active)
+
+    def _velocity(
+        self, points: Array, cov: CoverageState, dc_dt: Array | None, active: NDArray[np.int64]
+    ) -> Array:
         u_nom = np.zeros((self.n_robots, 2))
         dc_dp = cov.dc_dp[np.ix_(_xy(active), _xy(active))]
         u_nom[active] = coverage_velocity(
             points[active], cov.centroids[active], dc_dp, dc_dt, self.kappa, self.neumann_terms
         )
-        result = self.safety.filter(points, u_nom, P, frozen=frozen)
-        commands = si_to_uni(result.u, P, self.platform.projection_distance)
+        return u_nom
+
+    def actuate(self, plan: Plan, u: ArrayLike | None = None, *, safety: bool = True) -> StepOutput:
+        """The second half of :meth:`step`: the velocities ``u`` ``(N,2)`` (default: the
+        plan's coverage velocities (39), :meth:`nominal_velocity`) through the CBF-QP (15),
+        then to unicycle commands.
+
+        ``safety=False`` skips the filter (frozen robots are still held at zero): ``u`` goes
+        to the unicycle mapping as it is, and the report's status is ``"off"``.
+        """
+        n = self.n_robots
+        u_in = self.nominal_velocity(plan) if u is None else np.array(u, dtype=np.float64)
+        if u_in.shape != (n, 2):
+            raise ValueError(f"velocities must be ({n},2), got {u_in.shape}")
+        if safety:
+            result = self.safety.filter(plan.points, u_in, plan.poses, frozen=plan.frozen)
+        else:
+            held = np.where(plan.frozen[:, None], 0.0, u_in)
+            result = FilterResult(held, "off", "safety filter off")
+        commands = si_to_uni(result.u, plan.poses, self.platform.projection_distance)
         commands[self._holonomic] = result.u[self._holonomic]
         return StepOutput(
             commands=commands,
-            points=points,
-            u_nominal=u_nom,
+            points=plan.points,
+            u_nominal=u_in,
             u_safe=result.u,
-            coverage=cov,
-            density=density,
+            coverage=plan.coverage,
+            density=plan.density,
             safety=result,
         )

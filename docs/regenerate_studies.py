@@ -47,11 +47,23 @@ def bench(script: str, *args: str) -> dict:
 
 def benches() -> dict:
     out = {"load_before": round(os.getloadavg()[0], 2), "cores": os.cpu_count()}
-    for name in ("safety", "coverage", "sweep"):
+    for name in ("safety", "coverage", "step", "sweep"):
         print(f"regenerate: bench/{name}.py ...", file=sys.stderr, flush=True)
         out[name] = bench(f"{name}.py")
     out["load_after"] = round(os.getloadavg()[0], 2)
+    plot_step = _bench_module("plot_step")
+    plot_step.draw(out["step"]["results"], ROOT / "docs" / "step_scaling.png")
     return out
+
+
+def _bench_module(name: str):
+    """``bench/NAME.py`` imported (the benches are scripts, not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _load(rec: dict) -> str:
@@ -100,6 +112,42 @@ def render_bench_sweep(rec: dict) -> str:
         f"on a worker and {s['run_s_parallel']:.2f} s with two workers running (when the "
         "second figure is much larger, the workers did not get a core each)."
     )
+
+
+#: Issue 25's targets: (N, targets, column, ms).
+STEP_TARGETS = (
+    (200, 10, "step_median_ms", 33.0),
+    (200, 10, "step_p95_ms", 50.0),
+    (50, 2, "step_median_ms", 6.0),
+    (500, 10, "step_median_ms", 100.0),
+)
+
+
+def render_bench_step(rec: dict) -> str:
+    step = rec["bench"]["step"]
+    rows = step["results"]
+    table = _bench_module("plot_step").markdown_table(rows)
+    by = {(r["n"], r["targets"]): r for r in rows}
+    lines = [
+        f"Measured on {step['date']} ({_load(rec)}; the whole bench {step['seconds']:.0f} s). "
+        "Times in ms; the phases are medians of their own.",
+        "",
+        table,
+        "",
+        "Against the targets (median unless named):",
+        "",
+        "| case | target (ms) | measured (ms) | |",
+        "|---|---|---|---|",
+    ]
+    for n, m, key, target in STEP_TARGETS:
+        r = by.get((n, m))
+        if r is None:
+            continue
+        value = r[key]
+        what = "p95" if "p95" in key else "median"
+        verdict = "met" if value <= target else "**not met**"
+        lines.append(f"| {n} robots, {m} targets, {what} | {target:g} | {value:.1f} | {verdict} |")
+    return "\n".join(lines)
 
 
 # ------------------------------------------------------------------ studies
@@ -372,6 +420,7 @@ STUDY_RENDERERS: dict[str, Callable[[dict], str]] = {
     "bench-safety": render_bench_safety,
     "bench-coverage": render_bench_coverage,
     "bench-sweep": render_bench_sweep,
+    "bench-step": render_bench_step,
     "study-table": render_study_table,
     "study-findings": render_study_findings,
     "calibration": render_calibration,

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.config import Scenario
-from controllers.coverage import coverage_state
+from controllers.coverage import CoverageState, coverage_state
 from controllers.tracker import CoverageTracker, zone_from_config
 from robotarium_shim.app.runlog import RunLog
 
@@ -142,17 +142,31 @@ def closest_pair(points: Array) -> dict | None:
 def sensing_cost(scenario: Scenario, controller: CoverageTracker, out_k, lost) -> float:
     """The cost (17) of this step with the scenario's weights f_pc(r): the controller's own
     cost, or, when it partitions with other weights (the ``homogeneous`` variant), (17)
-    evaluated at its points under its posterior, so that costs compare across variants."""
+    evaluated at its points under its posterior, so that costs compare across variants
+    (:func:`sensing_state`)."""
+    return float(sensing_state(scenario, controller, out_k, lost).cost)
+
+
+def sensing_state(scenario: Scenario, controller: CoverageTracker, step, lost) -> CoverageState:
+    """The coverage of a step (a ``StepOutput`` or a ``Plan``) with the scenario's weights
+    f_pc(r), whose ``cost`` is (17) and ``cell_costs`` each robot's share: the controller's
+    own, or, when it partitions with other weights (the ``homogeneous`` variant), evaluated
+    at its points under its posterior."""
     weights = scenario.sensing_weights()
     if np.array_equal(weights, controller.weights):
-        return float(out_k.coverage.cost)
+        return step.coverage
     active = np.setdiff1d(np.arange(weights.size), np.asarray(lost, dtype=np.int64))
     c = scenario.controller
     state = coverage_state(
-        out_k.points[active], weights[active], scenario.arena.bounds, out_k.density,
+        step.points[active], weights[active], scenario.arena.bounds, step.density,
         c.coverage_method, c.grid_resolution, mass_floor=c.mass_floor, jacobian=False,
     )  # fmt: skip
-    return float(state.cost)
+    cells = np.zeros(weights.size)
+    cells[active] = state.cell_costs
+    return CoverageState(
+        state.masses, state.first_moments, state.centroids, state.cost, None, None,
+        state.method, cell_costs=cells,
+    )  # fmt: skip
 
 
 def _after(k: int, start: int) -> slice:
