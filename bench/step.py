@@ -43,7 +43,6 @@ from rps.utilities.barrier_certificates import (  # noqa: E402
     create_unicycle_barrier_certificate_with_boundary,
 )
 
-import controllers.tracker as tracker_module  # noqa: E402
 from controllers.config import draw_priors, scenario_from_mapping  # noqa: E402
 from controllers.swarm import swarm_mapping  # noqa: E402
 from controllers.tracker import CoverageTracker, measurement_model  # noqa: E402
@@ -85,8 +84,8 @@ def integrate_unicycle(poses: np.ndarray, commands: np.ndarray, dt: float) -> np
 
 
 def closed_loop(n: int, m: int, steps: int, warmup: int, seed: int, anchor_calls: int) -> dict:
-    """``anchor_calls = 0``: the anchor is not timed."""
-    """Run the closed loop for ``warmup + steps`` steps and time it (module docstring)."""
+    """Run the closed loop for ``warmup + steps`` steps and time it (module docstring);
+    ``anchor_calls = 0``: the anchor is not timed."""
     scenario = scenario_from_mapping(swarm_mapping(n, m, np.random.default_rng(0)))
     target_rng, sensor_rng, prior_rng = world_streams(seed)
     scenario = draw_priors(scenario, prior_rng)
@@ -97,8 +96,8 @@ def closed_loop(n: int, m: int, steps: int, warmup: int, seed: int, anchor_calls
     ctl.kalman.step = kalman  # type: ignore[method-assign]
     qp = PhaseTimer(ctl.safety.filter)
     ctl.safety.filter = qp  # type: ignore[method-assign]
-    coverage = PhaseTimer(tracker_module.coverage_state)
-    tracker_module.coverage_state = coverage
+    coverage = PhaseTimer(ctl.coverage)  # the tracker's own coverage function (39)'s input
+    ctl.coverage = coverage
     dt = scenario.platform.time_step
     poses = np.array([r.initial_pose for r in scenario.robots], dtype=np.float64)
     rows = {"step": [], "kalman": [], "coverage": [], "qp": []}
@@ -125,7 +124,7 @@ def closed_loop(n: int, m: int, steps: int, warmup: int, seed: int, anchor_calls
                     sampled.append((out.commands.T.copy(), poses.T.copy()))
             poses = integrate_unicycle(poses, out.commands, dt)
     finally:
-        tracker_module.coverage_state = coverage.fn
+        ctl.coverage = coverage.fn
     a = scenario.arena
     certificate = create_unicycle_barrier_certificate_with_boundary(
         boundary_points=np.array([a.xmin, a.xmax, a.ymin, a.ymax])

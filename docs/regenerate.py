@@ -4,6 +4,7 @@
     python docs/regenerate.py --bench          # also the benchmark tables (about 10 min)
     python docs/regenerate.py --study          # also the study tables (about 1 h on 2 cores)
     python docs/regenerate.py --tiers          # also the test tiers' times (about 25 min)
+    python docs/regenerate.py --mavlink        # also the MAVLink team runs (real time, 4 min)
     python docs/regenerate.py --render         # only rewrite the README from the record
     python docs/regenerate.py --check          # fresh runs against the record; exit 1 if stale
     python docs/regenerate.py --check --quick  # the cheap part: the README and seed 0
@@ -47,6 +48,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
@@ -480,13 +482,44 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
 }
 
 
+#: Blocks that sit inside a line of the README (no wrapping).
+INLINE = {"tests", "export"}
+WIDTH = 92
+
+
+def wrap_markdown(text: str, width: int = WIDTH) -> str:
+    """Paragraphs and list items wrapped to ``width`` (tables and code left as they are),
+    each keeping its indentation."""
+    out = []
+    for para in text.split("\n\n"):
+        lines = para.split("\n")
+        indent = len(lines[0]) - len(lines[0].lstrip(" "))
+        body = lines[0].lstrip(" ")
+        if body.startswith(("|", "```", "<!--")):
+            out.append(para)
+            continue
+        items = para.split("\n" + " " * indent + "- ") if body.startswith("- ") else [para]
+        wrapped = []
+        for k, item in enumerate(items):
+            item = " ".join(item.split())
+            if body.startswith("- ") and k > 0:
+                item = "- " + item
+            hang = "  " if item.startswith("- ") else ""
+            wrapped.append(textwrap.fill(item, width, initial_indent=" " * indent,
+                                         subsequent_indent=" " * indent + hang,
+                                         break_on_hyphens=False, break_long_words=False))  # fmt: skip
+        out.append("\n".join(wrapped))
+    return "\n\n".join(out)
+
+
 def render_all(rec: dict) -> dict[str, str]:
     from regenerate_studies import STUDY_RENDERERS
 
     blocks = {}
     for name, render in {**RENDERERS, **STUDY_RENDERERS}.items():
         with contextlib.suppress(KeyError):  # a part the record does not hold yet
-            blocks[name] = render(rec)
+            text = render(rec)
+            blocks[name] = text if name in INLINE else wrap_markdown(text)
     return blocks
 
 
@@ -527,7 +560,8 @@ STEP_COUNTS = {
     "braked", "robots_with_pair_rows_binding", "ground_robots_held_at_a_hill",
 }  # fmt: skip
 #: Parts that belong to the machine or to a file, never compared with a fresh run.
-UNCHECKED = {"timing", "figures", "bytes", "machine", "generated", "tiers", "bench", "study"}
+UNCHECKED = {"timing", "figures", "bytes", "machine", "generated", "tiers", "bench", "study",
+             "mavlink"}  # fmt: skip
 
 
 def fact_name(path: str) -> str:
@@ -666,6 +700,10 @@ def parts(args: argparse.Namespace) -> dict[str, Callable[[], object]]:
         from regenerate_studies import studies
 
         out["study"] = studies
+    if args.mavlink:
+        from regenerate_studies import mavlink_runs
+
+        out["mavlink"] = mavlink_runs
     if args.only:
         out = {k: v for k, v in out.items() if k in args.only or k == "generated"}
     return out
@@ -679,7 +717,8 @@ def regenerate(args: argparse.Namespace) -> int:
             rec[name] = make()
             save_record(rec)  # each part as soon as it is done: a failure keeps the others
     text = README.read_text(encoding="utf-8")
-    new, missing = rewrite_readme(text, render_all(rec))
+    # rendered from the record as saved (keys sorted), which is what --check renders
+    new, missing = rewrite_readme(text, render_all(load_record()))
     for name in missing:
         print(f"regenerate: README block {name!r}: nothing recorded for it yet "
               f"(run with --bench or --study)", file=sys.stderr)  # fmt: skip
@@ -697,6 +736,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bench", action="store_true", help="also run the benchmarks")
     parser.add_argument("--study", action="store_true", help="also run the study sweeps")
     parser.add_argument("--tiers", action="store_true", help="also time the test tiers")
+    parser.add_argument("--mavlink", action="store_true",
+                        help="also the paper scenario on emulated MAVLink vehicles, seeds 0-3 "
+                        "(real time, about 4 minutes)")  # fmt: skip
     parser.add_argument("--only", nargs="+", metavar="PART", default=None,
                         help="rerun only these parts of the record (e.g. swarm export)")  # fmt: skip
     args = parser.parse_args(argv)

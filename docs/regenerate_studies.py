@@ -47,7 +47,7 @@ def bench(script: str, *args: str) -> dict:
 
 def benches() -> dict:
     out = {"load_before": round(os.getloadavg()[0], 2), "cores": os.cpu_count()}
-    for name in ("safety", "coverage", "step", "sweep"):
+    for name in ("safety", "coverage", "step", "sweep", "roundtrip", "env"):
         print(f"regenerate: bench/{name}.py ...", file=sys.stderr, flush=True)
         out[name] = bench(f"{name}.py")
     out["load_after"] = round(os.getloadavg()[0], 2)
@@ -148,6 +148,108 @@ def render_bench_step(rec: dict) -> str:
         verdict = "met" if value <= target else "**not met**"
         lines.append(f"| {n} robots, {m} targets, {what} | {target:g} | {value:.1f} | {verdict} |")
     return "\n".join(lines)
+
+
+def render_bench_roundtrip(rec: dict) -> str:
+    b = rec["bench"]["roundtrip"]
+    files = {f["steps"]: f for f in b["steps_file"]}
+    k1 = files[1000]
+    saves = ", ".join(f"{f['save_median_ms']:.1f} ms at {f['steps']:,} steps" for f in
+                      b["steps_file"])  # fmt: skip
+    text = (
+        f"`bench/roundtrip.py` ({_load(rec)}): 1000 steps of the paper's 5 robots and 2 targets "
+        f"take {k1['bytes']:,} bytes in {k1['files']} steps file ({k1['bytes_per_step'] / 1000:.1f} kB "
+        f"a step); the save at the last step (every 100 steps) takes {saves} (a 15-minute "
+        f"Robotarium run is 27,000 steps)."
+    )
+    if "video_s" in b:
+        v = b["video"]
+        text += (
+            f" `hetcov run` of 1000 steps took {b['run_s']:.0f} s with its figures, and its "
+            f"`run.mp4` {b['video_s']:.0f} s more: {v['frames']} frames, which imageio reads "
+            f"back at {v['fps']:.2f} frames/s, {v['bytes'] / 1e6:.1f} MB. The bench's anchor took "
+            f"{b['anchor_s'][0]:.3f} s (wall clock) at the start and "
+            f"{b['anchor_end_s'][0]:.3f} s at the end."
+        )
+    return text
+
+
+def render_bench_env(rec: dict) -> str:
+    b = rec["bench"]["env"]
+    overhead = b["timing"]["env_paper"]["ratio_to_anchor"] - 1
+    verdict = "within" if overhead <= 0.10 else "**over**"
+    return (
+        f"`bench/env.py` ({_load(rec)}): the environment with the paper policy costs "
+        f"{overhead:+.1%} over the bare controller loop ({verdict} the 10% line):\n\n"
+        + _bench_module("env").markdown(b)
+    )
+
+
+# ------------------------------------------------------------------ MAVLink runs
+
+
+def mavlink_runs(seeds=(0, 1, 2, 3)) -> dict:
+    """``hetcov run --backend mavlink --steps 1000 --seed S``: the emulators the command
+    starts, robots 1-2 as ArduPilot Rovers and 3-5 as copters, in real time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from regenerate import team_lines
+
+    from robotarium_shim.app.experiment import run_experiment
+    from robotarium_shim.app.scenario_io import load_scenario
+
+    runs = []
+    load_before = round(os.getloadavg()[0], 2)
+    for seed in seeds:
+        print(f"regenerate: mavlink seed {seed} ...", file=sys.stderr, flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            m = run_experiment(load_scenario("paper"), Path(tmp) / "run", steps=1000, seed=seed,
+                               figures=False, progress=False, backend="mavlink").metrics  # fmt: skip
+            seconds = time.perf_counter() - t0
+            tlogs = len(list((Path(tmp) / "run").glob("*.tlog")))
+        runs.append({"seed": seed, "lines": team_lines(m), "lost": m["lost_robots"],
+                     "completed": m["completed"], "tlogs": tlogs, "seconds": round(seconds)})  # fmt: skip
+    return {"runs": runs, "load_before": load_before, "load_after": round(os.getloadavg()[0], 2)}
+
+
+def render_mavlink(rec: dict) -> str:
+    from regenerate import pooled
+
+    mav = rec["mavlink"]
+    runs = mav["runs"]
+    lines = [
+        "| seed | min pair distance (m) | min zone margin | cost last 20% / first 5% | least "
+        "travelled (m) | least measuring | zone steps, robots 1+2 | seconds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        x = r["lines"]
+        lines.append(
+            f"| {r['seed']} | {x['min_pairwise_distance']:.3f} | {x['min_zone_margin']:.3f} | "
+            f"{x['cost_ratio']:.3f} | {x['least_travelled']:.2f} | {x['least_measuring']:.2f} | "
+            f"{sum(x['zone_steps_by_robot'][:2])} | {r['seconds']} |"
+        )
+    p = pooled(runs)
+    from scipy.stats import chi2
+
+    k = p["k"]
+    lo, hi = chi2.ppf(0.005, 2 * k) / k, chi2.ppf(0.995, 2 * k) / k
+    bad = sum(r["lines"]["violations"] for r in runs)
+    lost = sum(len(r["lost"]) for r in runs)
+    shared = min(r["lines"]["least_shared"] for r in runs)
+    lines += [
+        "",
+        f"{'No' if bad == 0 else bad} collision, boundary or actuator violation; the least-shared "
+        f"target measured by two or more robots in {shared:.0%} of the steps after step 200; "
+        f"{lost} vehicles lost; {sum(r['tlogs'] for r in runs)} tlogs written. Pooled over the "
+        f"{k} (seed, target) runs: NEES {p['nees']:.2f} (the 99% chi-square interval of {k} runs "
+        f"is {lo:.2f}-{hi:.2f}), within 2σ {p['within']:.3f}, RMSE {p['rmse']:.3f} m. Measured at "
+        f"a 1-minute load of {mav['load_before']} before and {mav['load_after']} after, in real "
+        "time (the seconds include the start-up and the parking).",
+    ]
+    return "\n".join("  " + ln if ln else "" for ln in lines)
 
 
 # ------------------------------------------------------------------ studies
@@ -421,6 +523,9 @@ STUDY_RENDERERS: dict[str, Callable[[dict], str]] = {
     "bench-coverage": render_bench_coverage,
     "bench-sweep": render_bench_sweep,
     "bench-step": render_bench_step,
+    "bench-roundtrip": render_bench_roundtrip,
+    "bench-env": render_bench_env,
+    "mavlink": render_mavlink,
     "study-table": render_study_table,
     "study-findings": render_study_findings,
     "calibration": render_calibration,
