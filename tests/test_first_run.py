@@ -177,3 +177,37 @@ def test_the_examples_run_clean_under_the_shim_and_the_real_classic_rps(tmp_path
     )  # fmt: skip
     assert checked.returncode == 0, checked.stdout + checked.stderr
     assert "rps: No errors in your simulation!" in checked.stdout
+
+
+SEEDED = """import numpy as np
+np.random.seed({seed})  # classic's generate_initial_conditions draws from np.random
+with open({script!r}) as source:
+    exec(compile(source.read(), {script!r}, "exec"))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(12))
+def test_the_classic_example_is_clean_from_any_start(tmp_path, seed):
+    """The starts differ on every run (unseeded, as on the Robotarium); the example must be
+    clean from each: seeds 2 and 10 collided for 300 steps with the earlier version of the
+    script, which drove the axle centres under a barrier made for points."""
+    out = tmp_path / "examples"
+    assert main(["robotarium", "examples", "--out", str(out)]) == 0
+    wrapper = out / f"seeded_{seed}.py"  # beside the example, as a submission's main file
+    wrapper.write_text(SEEDED.format(seed=seed, script="consensus_classic.py"))
+    shim = subprocess.run(
+        [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "run", str(wrapper),
+         "--generation", "classic", "--no-figure", "--no-real-time"],
+        cwd=out, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert shim.returncode == 0, shim.stderr
+    assert "No errors in your simulation!" in shim.stdout, shim.stdout
+    if seed % 4 == 0:  # the real classic rps on a third of the starts, as `check` runs it
+        checked = subprocess.run(
+            [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "check", str(out),
+             "--main", wrapper.name, "--simulator", "rps"],
+            cwd=tmp_path, capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        # (its static rules fail the wrapper, which calls call_at_scripts_end() through exec)
+        assert "rps: No errors in your simulation!" in checked.stdout, checked.stdout

@@ -10,6 +10,7 @@ import ast
 import contextlib
 import importlib
 import io
+import json
 import os
 import subprocess
 import sys
@@ -370,3 +371,40 @@ def test_own_classic_scripts_print_what_the_pypi_rps_prints(script, tmp_path):
     assert ours.returncode == 0, ours.stderr
     assert ours.stdout == real.stdout
     assert "as rps classic" in ours.stderr
+
+
+REPORTS_ITS_SETTINGS = """
+import json, sys
+import rps.robotarium as robotarium
+r = robotarium.Robotarium(number_of_robots=2, show_figure=True, sim_in_real_time=True)
+print(json.dumps({"argv": sys.argv[1:], "real_time": r.sim_in_real_time,
+                  "figure": r.show_figure}))
+"""
+
+
+@pytest.mark.parametrize(("after", "real_time", "figure", "argv"), [
+    (["--no-figure", "--no-real-time"], False, False, []),  # as the README writes it
+    (["--no-real-time", "--", "--my-flag", "3"], False, True, ["--my-flag", "3"]),
+    (["7", "--no-figure"], True, False, ["7"]),
+    (["--", "--no-figure"], True, True, ["--no-figure"]),  # after --: the script's
+])  # fmt: skip
+def test_hetcov_options_after_the_script_are_hetcovs(tmp_path, capsys, after, real_time,
+                                                     figure, argv):  # fmt: skip
+    script = tmp_path / "settings.py"
+    script.write_text(REPORTS_ITS_SETTINGS)
+    assert main(["robotarium", "run", str(script), *after]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report == {"argv": argv, "real_time": real_time, "figure": figure}
+
+
+def test_an_option_close_to_hetcovs_goes_to_the_script_with_a_warning(tmp_path, capsys):
+    script = tmp_path / "settings.py"
+    script.write_text(REPORTS_ITS_SETTINGS)
+    assert main(["robotarium", "run", str(script), "--no-figre", "--no-real-time"]) == 0
+    captured = capsys.readouterr()
+    report = json.loads(captured.out.strip().splitlines()[-1])
+    assert report == {"argv": ["--no-figre"], "real_time": False, "figure": True}
+    assert "passing --no-figre to the script" in captured.err
+    assert "did you mean --no-figure?" in captured.err
+    assert main(["robotarium", "run", str(script), "--my-flag"]) == 0  # nothing like hetcov's
+    assert "passing" not in capsys.readouterr().err

@@ -423,9 +423,73 @@ def _script_traceback(exc: BaseException, script: Path) -> None:
     traceback.print_exception(type(exc), exc, tb)
 
 
+def _add_script_run_options(parser: argparse.ArgumentParser) -> None:
+    """The options of ``hetcov robotarium run``; they may come before or after SCRIPT."""
+    parser.add_argument(
+        "--backend",
+        default="sim",
+        help="what moves the robots: sim (default), rps (the installed real rps package) "
+        "or a registered backend name",
+    )
+    parser.add_argument(
+        "--backend-option",
+        type=_backend_option,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="option for the backend's factory (VALUE parsed as JSON when it can be); repeatable",
+    )
+    parser.add_argument(
+        "--generation",
+        choices=("auto", "classic", "2.x"),
+        default="auto",
+        help="rps generation to imitate; auto (default): from the names the script uses "
+        "(2.x-only names such as debug() mean 2.x, classic-only ones such as "
+        "call_at_scripts_end() classic; names of both are refused); the decision is printed "
+        "on stderr",
+    )
+    parser.add_argument("--no-figure", action="store_true", help="never open the Robotarium figure")
+    parser.add_argument(
+        "--no-real-time", action="store_true", help="do not pace steps at 0.033 s wall-clock time"
+    )
+    parser.add_argument(
+        "--improved",
+        action="store_true",
+        help="use hetcov's improved rps utilities (exact certificates that keep the wheels "
+        "within their limits, rps's bugs fixed, noise-free sensors) instead of the script's "
+        "rps generation's own behaviour; see robotarium_shim/rps/utilities/DIFFERENCES.md",
+    )
+
+
+def _split_script_args(args: argparse.Namespace) -> None:
+    """hetcov's own options written after SCRIPT (``run my.py --no-figure``, as the docs
+    show) are hetcov's, not the script's: argparse hands everything after SCRIPT to the
+    script.  What follows ``--`` is the script's (:func:`main` cuts it off before argparse,
+    which would drop the ``--``), as is anything before it that is not hetcov's (a script's
+    own ``--flag``); such an option that is close to one of hetcov's is passed on with a
+    warning naming the option it resembles, never silently."""
+    mine, theirs = list(args.script_args), list(getattr(args, "after_double_dash", []))
+    if not mine:
+        args.script_args = theirs
+        return
+    options = argparse.ArgumentParser(
+        prog="hetcov robotarium run SCRIPT", add_help=False, allow_abbrev=False
+    )
+    _add_script_run_options(options)
+    _, extras = options.parse_known_args(mine, namespace=args)
+    unknown = [e for e in extras if e.startswith("-")]
+    close = unrecognized_message(unknown, options._option_string_actions) if unknown else ""
+    if "did you mean" in close:
+        print(f"hetcov robotarium run: passing {' '.join(unknown)} to the script "
+              f"({close.split('(', 1)[1]}; hetcov's own options go before --, the script's "
+              f"after it: hetcov robotarium run SCRIPT [OPTIONS] -- ARGS", file=sys.stderr)  # fmt: skip
+    args.script_args = extras + theirs
+
+
 def _robotarium_run(args: argparse.Namespace) -> int:
     from robotarium_shim.rps.script_runner import GenerationError, run_script
 
+    _split_script_args(args)
     try:
         run_script(
             args.script,
@@ -463,41 +527,9 @@ def _add_robotarium(sub: argparse._SubParsersAction) -> None:
         "robotarium_shim (in this process only), its folder as working directory.",
     )
     run.add_argument("script", type=Path, help="the Robotarium script (.py)")
-    run.add_argument(
-        "--backend",
-        default="sim",
-        help="what moves the robots: sim (default), rps (the installed real rps package) "
-        "or a registered backend name",
-    )
-    run.add_argument(
-        "--backend-option",
-        type=_backend_option,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="option for the backend's factory (VALUE parsed as JSON when it can be); repeatable",
-    )
-    run.add_argument(
-        "--generation",
-        choices=("auto", "classic", "2.x"),
-        default="auto",
-        help="rps generation to imitate; auto (default): from the names the script uses "
-        "(2.x-only names such as debug() mean 2.x, classic-only ones such as "
-        "call_at_scripts_end() classic; names of both are refused); the decision is printed "
-        "on stderr",
-    )
-    run.add_argument("--no-figure", action="store_true", help="never open the Robotarium figure")
-    run.add_argument(
-        "--no-real-time", action="store_true", help="do not pace steps at 0.033 s wall-clock time"
-    )
-    run.add_argument(
-        "--improved",
-        action="store_true",
-        help="use hetcov's improved rps utilities (exact certificates that keep the wheels "
-        "within their limits, rps's bugs fixed, noise-free sensors) instead of the script's "
-        "rps generation's own behaviour; see robotarium_shim/rps/utilities/DIFFERENCES.md",
-    )
-    run.add_argument("script_args", nargs=argparse.REMAINDER, help="arguments passed to the script")
+    _add_script_run_options(run)
+    run.add_argument("script_args", nargs=argparse.REMAINDER,
+                     help="hetcov's options above, then after -- the arguments passed to the script")  # fmt: skip
     run.set_defaults(func=_robotarium_run)
     check = rsub.add_parser(
         "check",
@@ -803,8 +835,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["sitl"]:  # everything after `sitl` belongs to the emulator's own parser
         return _sitl(argparse.Namespace(sitl_args=argv[1:]))
+    tail = None
+    if argv[:2] == ["robotarium", "run"] and "--" in argv:  # the script's own arguments
+        cut = argv.index("--")
+        argv, tail = argv[:cut], argv[cut + 1 :]
     parser = build_parser()
     args = parser.parse_args(argv)
+    if tail is not None:
+        args.after_double_dash = tail
     try:
         return int(args.func(args))
     except ScenarioError as exc:

@@ -1,8 +1,12 @@
 """Consensus on a ring, for the classic rps (the PyPI ``robotarium-python-simulator``).
 
 Five robots run the single-integrator consensus law dx_i = sum_j (x_j - x_i) over their
-ring neighbours, capped at 0.1 m/s, made safe by the barrier certificate with the arena's boundary, and
-driven as unicycles through the point just ahead of each axle.  Runs unchanged on the
+ring neighbours for the point just ahead of each axle (``create_si_to_uni_mapping``), made
+safe by the barrier certificate with the arena's boundary on those points, and driven as
+unicycles through the same mapping.  The barrier keeps the points 0.22 m apart, so the
+robots' centres stay more than 0.11 m (classic's collision distance) apart whichever way
+they face, and one factor for the whole team keeps every wheel under its limit (a common
+factor keeps every barrier row, a per-robot one would not).  Runs unchanged on the
 Robotarium, under the PyPI rps (``python consensus_classic.py``) and under hetcov
 (``hetcov robotarium run consensus_classic.py``).
 """
@@ -14,11 +18,14 @@ from rps.utilities.barrier_certificates import (
 )
 from rps.utilities.graph import cycle_GL, topological_neighbors
 from rps.utilities.misc import generate_initial_conditions
-from rps.utilities.transformations import create_si_to_uni_dynamics
+from rps.utilities.transformations import create_si_to_uni_mapping
 
 N = 5
 ITERATIONS = 600
-SPEED = 0.1  # m/s: with the turn-rate cap below, every wheel stays within its limit
+SPEED = 0.08  # m/s, the consensus velocity's cap
+PROJECTION = 0.05  # m ahead of the axle
+WHEEL_SPEED = 0.19  # m/s at the wheel rim, under classic rps's 0.2
+HALF_BASE = 0.105 / 2  # m, half of classic rps's base length
 
 r = robotarium.Robotarium(
     number_of_robots=N,
@@ -27,20 +34,25 @@ r = robotarium.Robotarium(
     sim_in_real_time=True,
 )
 ring = cycle_GL(N)
-make_safe = create_single_integrator_barrier_certificate_with_boundary(magnitude_limit=SPEED)
-# classic rps scales atan2 (up to pi) by limit / (pi / 2): turn rates reach twice the limit
-to_unicycle = create_si_to_uni_dynamics(angular_velocity_limit=np.pi / 4)
+make_safe = create_single_integrator_barrier_certificate_with_boundary(
+    safety_radius=0.22, magnitude_limit=SPEED
+)
+to_unicycle, to_points = create_si_to_uni_mapping(projection_distance=PROJECTION)
 
 for _ in range(ITERATIONS):
     x = r.get_poses()
+    p = to_points(x)
     dxi = np.zeros((2, N))
     for i in range(N):
         for j in topological_neighbors(ring, i):
-            dxi[:, i] += x[:2, j] - x[:2, i]
+            dxi[:, i] += p[:, j] - p[:, i]
     speeds = np.maximum(np.linalg.norm(dxi, axis=0), 1e-9)
     dxi *= np.minimum(1.0, SPEED / speeds)
-    dxi = make_safe(dxi, x[:2, :])
-    r.set_velocities(np.arange(N), to_unicycle(dxi, x))
+    dxi = make_safe(dxi, p)
+    dxu = to_unicycle(dxi, x)
+    wheels = np.abs(dxu[0]) + HALF_BASE * np.abs(dxu[1])
+    dxu *= min(1.0, WHEEL_SPEED / max(wheels.max(), 1e-9))
+    r.set_velocities(np.arange(N), dxu)
     r.step()
 
 r.call_at_scripts_end()
