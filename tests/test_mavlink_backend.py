@@ -213,16 +213,16 @@ def test_inactive_robots_are_still_obstacles_and_out_of_the_coverage():
 def test_ctrl_c_lands_every_vehicle_and_keeps_the_log(tmp_path, monkeypatch):
     with SitlFleet(SitlOptions(count=3, base_port=0)) as fleet:
         urls = [VehicleURL(fleet.endpoint(s)) for s in (1, 2, 3)]
-        real_step = CoverageTracker.step
+        real_plan = CoverageTracker.plan  # the first half of every step of the loop
         calls = {"n": 0}
 
-        def step(self, *a, **k):
+        def plan(self, *a, **k):
             calls["n"] += 1
             if calls["n"] == 40:
                 raise KeyboardInterrupt
-            return real_step(self, *a, **k)
+            return real_plan(self, *a, **k)
 
-        monkeypatch.setattr(CoverageTracker, "step", step)
+        monkeypatch.setattr(CoverageTracker, "plan", plan)
         m = run_experiment(load_scenario("paper"), tmp_path, steps=200, backend="mixed",
                            backend_options={"vehicles": urls, "link_options": FAST},
                            progress=False).metrics  # fmt: skip

@@ -107,7 +107,7 @@ def test_a_full_disk_keeps_metrics_and_reports_what_was_not_written(tmp_path):
 
 def test_an_unwritable_output_folder_is_refused_before_the_first_step(tmp_path, monkeypatch):
     steps = []
-    monkeypatch.setattr(experiment.CoverageTracker, "step",
+    monkeypatch.setattr(experiment.CoverageTracker, "plan",
                         lambda self, *a, **k: steps.append(1))  # fmt: skip
 
     def refuse(self, data):
