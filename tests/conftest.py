@@ -14,8 +14,13 @@ from __future__ import annotations
 
 import os
 
-import pytest
-from hypothesis import HealthCheck, settings
+# pymavlink picks its dialect (MAVLink 1 or 2) once, when mavutil is first imported, from
+# this variable: set it before any test module imports a client (dronekit imports mavutil
+# at collection), so that every test in the session speaks MAVLink 2 whatever the order.
+os.environ["MAVLINK20"] = "1"
+
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
 
 _WALL_CLOCK_FREE = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow]}
 settings.register_profile(
