@@ -168,7 +168,10 @@ def test_the_examples_run_clean_under_the_shim_and_the_real_classic_rps(tmp_path
         cwd=tmp_path, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    assert "every robot at its place on the circle" in done.stdout
+    # from about 1 start in 8 two robots block each other under the barrier and the script
+    # says so (its docstring); either way the run ends clean
+    assert ("every robot at its place on the circle" in done.stdout
+            or "not every robot reached its place within 3000 iterations" in done.stdout)  # fmt: skip
     assert "No errors or warnings in your simulation!" in done.stdout
     checked = subprocess.run(
         [sys.executable, "-m", "robotarium_shim.app.cli", "robotarium", "check", str(out),

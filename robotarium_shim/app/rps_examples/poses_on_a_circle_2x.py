@@ -3,7 +3,9 @@
 The robots drive from the chargers to random start poses (2.x's start-up drive), then each
 heads for its place on a 0.6 m circle, facing along it, under the CLF pose controller and
 the unicycle barrier certificate with the arena's boundary, the team's commands scaled
-together to the wheels' limits.  Runs unchanged on the
+together to the wheels' limits.  From some random starts (about 1 in 8) two robots block
+each other under the barrier short of their places; the script then says that not every
+robot reached its place, and the run is still free of errors and warnings.  Runs unchanged on the
 Robotarium, under rps 2.x and under hetcov (``hetcov robotarium run
 poses_on_a_circle_2x.py``).
 """
