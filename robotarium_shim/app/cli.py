@@ -27,20 +27,29 @@ class HetcovParser(argparse.ArgumentParser):
         return namespace, extras
 
 
-def unrecognized_message(extras: list[str], known: Iterable[str]) -> str:
-    """``unrecognized arguments: ...``, with the nearest known option for each unknown one."""
+def nearest_options(extras: list[str], known: Iterable[str]) -> dict[str, str]:
+    """Each option among ``extras`` that is close to a known ``--option``: that option."""
     options = [o for o in known if o.startswith("--")]
     hints = {}
     for arg in extras:
         name = arg.split("=", 1)[0]
         if name.startswith("-") and (close := difflib.get_close_matches(name, options, n=1)):
             hints[name] = close[0]
-    message = f"unrecognized arguments: {' '.join(extras)}"
+    return hints
+
+
+def did_you_mean(hints: dict[str, str]) -> str:
+    """``did you mean --x?`` for one hint, ``--a: did you mean --b?; ...`` for several."""
     if len(hints) == 1:
-        return f"{message} (did you mean {next(iter(hints.values()))}?)"
-    if hints:
-        return f"{message} ({'; '.join(f'{a}: did you mean {b}?' for a, b in hints.items())})"
-    return message
+        return f"did you mean {next(iter(hints.values()))}?"
+    return "; ".join(f"{a}: did you mean {b}?" for a, b in hints.items())
+
+
+def unrecognized_message(extras: list[str], known: Iterable[str]) -> str:
+    """``unrecognized arguments: ...``, with the nearest known option for each unknown one."""
+    message = f"unrecognized arguments: {' '.join(extras)}"
+    hints = nearest_options(extras, known)
+    return f"{message} ({did_you_mean(hints)})" if hints else message
 
 
 def _int_at_least(minimum: int, what: str) -> Callable[[str], int]:
@@ -478,10 +487,9 @@ def _split_script_args(args: argparse.Namespace) -> None:
     _add_script_run_options(options)
     _, extras = options.parse_known_args(mine, namespace=args)
     unknown = [e for e in extras if e.startswith("-")]
-    close = unrecognized_message(unknown, options._option_string_actions) if unknown else ""
-    if "did you mean" in close:
+    if hints := nearest_options(unknown, options._option_string_actions):
         print(f"hetcov robotarium run: passing {' '.join(unknown)} to the script "
-              f"({close.split('(', 1)[1]}; hetcov's own options go before --, the script's "
+              f"({did_you_mean(hints)}); hetcov's own options go before --, the script's "
               f"after it: hetcov robotarium run SCRIPT [OPTIONS] -- ARGS", file=sys.stderr)  # fmt: skip
     args.script_args = extras + theirs
 
