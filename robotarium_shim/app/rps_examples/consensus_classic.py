@@ -24,8 +24,7 @@ N = 5
 ITERATIONS = 600
 SPEED = 0.08  # m/s, the consensus velocity's cap
 PROJECTION = 0.05  # m ahead of the axle
-WHEEL_SPEED = 0.19  # m/s at the wheel rim, under classic rps's 0.2
-HALF_BASE = 0.105 / 2  # m, half of classic rps's base length
+WHEEL_SHARE = 0.95  # share of the wheels' top rim speed (classic rps: max_linear_velocity)
 
 r = robotarium.Robotarium(
     number_of_robots=N,
@@ -50,8 +49,8 @@ for _ in range(ITERATIONS):
     dxi *= np.minimum(1.0, SPEED / speeds)
     dxi = make_safe(dxi, p)
     dxu = to_unicycle(dxi, x)
-    wheels = np.abs(dxu[0]) + HALF_BASE * np.abs(dxu[1])
-    dxu *= min(1.0, WHEEL_SPEED / max(wheels.max(), 1e-9))
+    wheels = np.abs(dxu[0]) + 0.5 * r.base_length * np.abs(dxu[1])  # rim speeds, m/s
+    dxu *= min(1.0, WHEEL_SHARE * r.max_linear_velocity / max(wheels.max(), 1e-9))
     r.set_velocities(np.arange(N), dxu)
     r.step()
 
